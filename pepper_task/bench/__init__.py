@@ -1,0 +1,1 @@
+"""Benchmarks: ``pepper-task bench NAME``; each module prints a table and writes JSON."""

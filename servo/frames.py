@@ -1,0 +1,78 @@
+"""Frame conventions and SE(3) helpers.
+
+Frames are named ``aMb`` as in ViSP and Pinocchio: the pose of frame ``b`` expressed in
+frame ``a``, a (4, 4) homogeneous matrix, so ``aMb @ bMc == aMc``.
+
+Frame table
+-----------
+===== ==============================================================
+w     world (simulation only; controllers never see it)
+b     robot base (base_footprint: on the floor, x forward, z up)
+t     torso
+c     CameraBottom optical frame (z forward, x right, y down)
+h     hand frame: the roundel plate on the back of the right hand
+e     RWristYaw frame (``eMh``: hand relative to the wrist, appendix A.2.1)
+o     object (the box): centre of the box, axes along its edges
+p     person
+hd    desired hand pose (``oMhd`` is constant; ``hdMh`` the servo error)
+cd    desired camera pose for the base servo (``cdMo``, appendix A.2.3)
+===== ==============================================================
+
+Twists are ordered (v, w) and name their frame (``v_c`` is a twist of the camera frame
+expressed in the camera frame). Quaternions, where used, are (w, x, y, z) as in MuJoCo.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+
+def make_pose(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
+    """(4, 4) pose from a rotation (3, 3) and a translation (3,)."""
+    M = np.eye(4)
+    if R is not None:
+        M[:3, :3] = R
+    if t is not None:
+        M[:3, 3] = t
+    return M
+
+
+def inv(aMb: np.ndarray) -> np.ndarray:
+    """``bMa`` from ``aMb``."""
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    return make_pose(R.T, -R.T @ t)
+
+
+def thetau(R: np.ndarray) -> np.ndarray:
+    """Rotation vector theta*u (3,) of a rotation matrix, theta in [0, pi]."""
+    return np.asarray(pin.log3(np.asarray(R, dtype=float)))
+
+
+def exp_rot(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix of the rotation vector ``w`` (3,)."""
+    return np.asarray(pin.exp3(np.asarray(w, dtype=float)))
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """[v]x, the (3, 3) cross-product matrix."""
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def twist_transform(aMb: np.ndarray) -> np.ndarray:
+    """(6, 6) ``aVb`` mapping a twist (v, w) expressed in b to the same motion in a.
+
+    ``aVb = [[R, [t]x R], [0, R]]`` (ViSP ``vpVelocityTwistMatrix``).
+    """
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    V = np.zeros((6, 6))
+    V[:3, :3] = R
+    V[:3, 3:] = skew(t) @ R
+    V[3:, 3:] = R
+    return V
+
+
+def pose_error(aMb: np.ndarray, aMb_ref: np.ndarray) -> tuple[float, float]:
+    """Translation error [m] and rotation error [rad] between two poses of the same frame."""
+    d = inv(aMb_ref) @ aMb
+    return float(np.linalg.norm(d[:3, 3])), float(np.linalg.norm(thetau(d[:3, :3])))

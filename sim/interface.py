@@ -1,0 +1,101 @@
+"""The seam between controllers and a robot: what a controller may use on a real Pepper.
+
+:class:`RobotInterface` is a Protocol: :class:`sim.robot.SimRobot` implements it for MuJoCo;
+a NAOqi backend could implement it for the real robot. It offers simulation (robot) time,
+joint positions, joint velocity commands, the base velocity command, the hand, camera and
+depth frames with their timestamps and intrinsics, and stop. It offers no ground truth.
+
+Joint names are Pepper's own (``RShoulderPitch``, ..., ``RWristYaw``, ``RHand``,
+``HeadYaw``, ``HeadPitch``, ``KneePitch``, ``HipPitch``, ``HipRoll``, ``LShoulderPitch`` ...).
+The base is omnidirectional and commanded by a twist (vx, vy, wz) in the base frame;
+its odometry (``base_x``, ``base_y``, ``base_yaw`` in the odometry frame) is reported as
+the wheel odometry of a real robot would be (it drifts on a real robot; here it is exact).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from perception.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """One colour image as the camera delivered it.
+
+    ``stamp`` is the simulation time at which the image was *exposed* (the scene it shows);
+    it becomes available to the controller ``latency`` seconds later.
+    """
+
+    name: str  # "CameraBottom" | "CameraTop"
+    image: np.ndarray  # (H, W, 3) uint8 RGB
+    stamp: float  # [s] simulation time of exposure
+    intrinsics: CameraIntrinsics
+    seq: int  # frame counter of this camera, from 0
+
+
+@dataclass(frozen=True)
+class DepthFrame:
+    """One depth image: metric depth along the optical axis (z of the optical frame)."""
+
+    name: str  # "CameraDepth"
+    depth: np.ndarray  # (H, W) float32 [m]; 0 where nothing was measured (out of range)
+    stamp: float  # [s]
+    intrinsics: CameraIntrinsics
+    seq: int
+
+
+@runtime_checkable
+class RobotInterface(Protocol):
+    """What a controller may use. All times are simulation time in seconds."""
+
+    @property
+    def time(self) -> float:
+        """Current robot time [s]."""
+
+    @property
+    def control_dt(self) -> float:
+        """Period of one control step [s] (advance() moves time by this much)."""
+
+    def joint_names(self) -> Sequence[str]:
+        """Names of the commandable joints (arms, head, hands)."""
+
+    def joint_positions(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """Measured joint angles [rad] (encoders), in ``names`` order (default: all)."""
+
+    def joint_limits(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lower [rad], upper [rad], max velocity [rad/s]) per joint, from the robot description."""
+
+    def set_joint_velocities(self, velocities: Mapping[str, float]) -> None:
+        """Command joint velocities [rad/s]; clipped to the joints' limits. Others keep theirs."""
+
+    def set_base_velocity(self, vx: float, vy: float, wz: float) -> None:
+        """Command the base twist in the base frame [m/s, m/s, rad/s], clipped and rate-limited."""
+
+    def base_odometry(self) -> np.ndarray:
+        """(x [m], y [m], yaw [rad]) of the base in the odometry frame."""
+
+    def set_hand(self, closed: float) -> None:
+        """Right hand aperture command: 0 open ... 1 closed."""
+
+    def camera_frame(self, name: str = "CameraBottom") -> CameraFrame | None:
+        """Newest frame that has arrived by now (respecting frame rate and latency), or None."""
+
+    def depth_frame(self) -> DepthFrame | None:
+        """Newest depth frame that has arrived by now, or None."""
+
+    def camera_intrinsics(self, name: str = "CameraBottom") -> CameraIntrinsics:
+        """Intrinsics of a camera."""
+
+    def advance(self) -> None:
+        """Let one control period pass (the simulator steps physics; a real robot sleeps)."""
+
+    def stop(self) -> None:
+        """Zero every joint and base velocity command at once (the robot is left safe)."""
+
+    def is_stopped(self) -> bool:
+        """True when no joint or base velocity is being commanded."""

@@ -1,0 +1,1 @@
+"""trees: the mission tree (six stages, recovery, sim-clock timeouts) and its decorators."""
