@@ -21,10 +21,20 @@ def _egl_usable() -> bool:
         egl.eglGetDisplay.restype = ctypes.c_void_p
         egl.eglGetDisplay.argtypes = [ctypes.c_void_p]
         egl.eglInitialize.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-        display = egl.eglGetDisplay(None)  # EGL_DEFAULT_DISPLAY
-        if not display:
-            return False
-        return bool(egl.eglInitialize(display, None, None))
+        # Without a window system Mesa only offers the default display on its surfaceless
+        # platform, which is what MuJoCo's device-platform context ends up using too.
+        previous = os.environ.get("EGL_PLATFORM")
+        os.environ.setdefault("EGL_PLATFORM", "surfaceless")
+        try:
+            display = egl.eglGetDisplay(None)  # EGL_DEFAULT_DISPLAY
+            ok = bool(display) and bool(egl.eglInitialize(display, None, None))
+            if ok:
+                egl.eglTerminate.argtypes = [ctypes.c_void_p]
+                egl.eglTerminate(display)
+            return ok
+        finally:
+            if previous is None:
+                os.environ.pop("EGL_PLATFORM", None)
     except (OSError, AttributeError):
         return False
 
