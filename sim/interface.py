@@ -68,7 +68,7 @@ class RobotInterface(Protocol):
         """Measured joint angles [rad] (encoders), in ``names`` order (default: all)."""
 
     def joint_limits(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(lower [rad], upper [rad], max velocity [rad/s]) per joint, from the robot description."""
+        """(lower [rad], upper [rad], max velocity [rad/s]) per joint (robot description)."""
 
     def set_joint_velocities(self, velocities: Mapping[str, float]) -> None:
         """Command joint velocities [rad/s]; clipped to the joints' limits. Others keep theirs."""
