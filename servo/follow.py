@@ -1,0 +1,199 @@
+"""Person following: a 2-feature image-based servo of the base (thesis A.5, after visp_naoqi).
+
+visp_naoqi's ``vpPepperFollowPeople`` servoes the base on two features of the person: the
+image abscissa ``x`` of the head and ``log(Z / Z*)`` (ViSP ``vpFeatureDepth``) with
+``Z* = 1.2 m``. We use the same features in a virtual camera ``v`` at the base origin looking
+along the base x axis (z_v = x_b, x_v = -y_b, y_v = -z_b), so they follow from the person's
+position ``p_b = (px, py)`` in the base frame alone::
+
+    x = X / Z = -py / px,        Z = px,        s = (x, log(Z / Z*)),   s* = (0, 0)
+
+For a person moving with velocity ``(wx, wy)`` (base axes) and a base twist ``u = (vx, vy, wz)``,
+``p' = w - v - wz e_z x p``, which gives ``s' = L u + ds/dt`` with (ViSP's point and depth
+interaction matrices, restricted to the base's three degrees of freedom)::
+
+    L = [[x / Z,  1 / Z,  1 + x^2],        ds/dt = [(py wx - px wy) / px^2,
+         [-1 / Z,     0,       -x]]                  wx / px]
+
+The law imposes ``s' = -lambda e``: ``u = -L^+ (lambda e + ds/dt)``. Without the lateral
+degree of freedom (default: the robot turns towards the person, as a follower does) ``L`` is
+2 x 2 with ``det = 1 / Z``, always invertible. ``ds/dt`` is the feed-forward of the person's
+own motion (from the Kalman filter; zero if unknown); it removes the lag of a proportional law
+behind a walking person. ``lambda`` is ViSP's adaptive gain
+``lambda(|e|) = (l0 - linf) exp(-l0' |e| / (l0 - linf)) + linf`` (visp_naoqi: 1.0, 0.8, 7).
+
+Safety and limits: the twist is scaled uniformly into the base limits (|v| <= 0.55 m/s,
+|wz| <= 2 rad/s: Pepper's base), the twist is zero when the person is nearer than
+``safety_distance_m`` (status ``too_close``), and a person outside the virtual camera's field
+(``|bearing| > max_bearing_deg``, or behind) is first turned to in place (status ``turning``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pepper_task.errors import ConfigError
+
+FOLLOW_STATUSES = ("following", "converged", "turning", "too_close", "invalid")
+
+
+@dataclass(frozen=True)
+class FollowConfig:
+    """Follow servo settings (thesis A.5; visp_naoqi ``vpPepperFollowPeople`` defaults)."""
+
+    desired_distance_m: float = 1.2  # Z*: visp_naoqi m_Zd
+    safety_distance_m: float = 0.6  # nearer than this: stop
+    gain_zero: float = 1.0  # adaptive gain lambda(0): visp_naoqi initStandard(1.0, 0.8, 7)
+    gain_inf: float = 0.8  # lambda(inf)
+    gain_slope: float = 7.0  # lambda'(0)
+    use_lateral: bool = False  # also use vy (pseudo-inverse over (vx, vy, wz))
+    allow_reverse: bool = True  # back off when nearer than Z* (visp_naoqi setReverse)
+    feedforward: bool = True  # compensate the person's own velocity when it is given
+    max_linear_mps: float = 0.55  # Pepper base limit [m/s]
+    max_angular_rps: float = 2.0  # Pepper base limit [rad/s]
+    max_bearing_deg: float = 60.0  # beyond this, turn in place first [deg]
+    turn_gain: float = 1.5  # wz = turn_gain * bearing while turning [1/s]
+    converged_distance_m: float = 0.05  # |d - Z*| below this ...
+    converged_bearing_deg: float = 5.0  # ... and |bearing| below this: converged
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.safety_distance_m < self.desired_distance_m:
+            raise ConfigError(
+                "follow: need 0 < safety_distance_m < desired_distance_m, got "
+                f"{self.safety_distance_m}, {self.desired_distance_m}"
+            )
+        if not (self.gain_zero >= self.gain_inf > 0.0 and self.gain_slope >= 0.0):
+            raise ConfigError(f"follow: need gain_zero >= gain_inf > 0, slope >= 0: {self}")
+        if min(self.max_linear_mps, self.max_angular_rps, self.turn_gain) <= 0.0:
+            raise ConfigError("follow: limits and turn gain must be > 0")
+        if not 0.0 < self.max_bearing_deg < 90.0:
+            raise ConfigError("follow: max_bearing_deg must be in (0, 90)")
+
+    def gain(self, error_norm: float) -> float:
+        """Adaptive gain ``lambda(|e|)`` (ViSP ``vpAdaptiveGain``)."""
+        span = self.gain_zero - self.gain_inf
+        if span <= 0.0:
+            return self.gain_inf
+        return span * math.exp(-self.gain_slope * error_norm / span) + self.gain_inf
+
+
+@dataclass(frozen=True)
+class FollowCommand:
+    """One step of the follow servo (satisfies ``behaviours.contracts.ServoOutput``)."""
+
+    base_velocity: tuple[float, float, float]  # (vx [m/s], vy [m/s], wz [rad/s]) base frame
+    distance_m: float  # horizontal distance to the person [m]
+    distance_error_m: float  # distance_m - desired_distance_m [m]
+    bearing_rad: float  # atan2(py, px) [rad], left positive
+    error: np.ndarray  # (2,) feature error (x, log(Z/Z*)); zeros unless following
+    status: str  # one of FOLLOW_STATUSES
+    reason: str = ""
+    joint_velocities: dict[str, float] = field(default_factory=dict)  # none: base only
+
+    @property
+    def t_norm(self) -> float:
+        """|distance error| [m] (ServoOutput)."""
+        return abs(self.distance_error_m)
+
+    @property
+    def theta(self) -> float:
+        """|bearing| [rad] (ServoOutput)."""
+        return abs(self.bearing_rad)
+
+    @property
+    def converged(self) -> bool:
+        """At the desired distance, facing the person."""
+        return self.status == "converged"
+
+
+class FollowServo:
+    """Pure follow law: ``step(p_b, v_b) -> FollowCommand``; keeps no state."""
+
+    def __init__(self, config: FollowConfig | None = None) -> None:
+        self.config = config or FollowConfig()
+
+    def interaction_matrix(self, x: float, Z: float) -> np.ndarray:
+        """(2, 3) ``L`` of ``s = (x, log(Z/Z*))`` w.r.t. the base twist (vx, vy, wz)."""
+        return np.array([[x / Z, 1.0 / Z, 1.0 + x * x], [-1.0 / Z, 0.0, -x]])
+
+    def step(self, person_b: np.ndarray, velocity_b: np.ndarray | None = None) -> FollowCommand:
+        """One control step.
+
+        ``person_b``: the person in the base frame, (2,)/(3,) [m] or a (4, 4) ``bMp``;
+        ``velocity_b``: the person's own velocity (not relative to the robot) in base axes,
+        (2,)/(3,) [m/s], or None.
+        """
+        cfg = self.config
+        p = np.asarray(person_b, dtype=float)
+        if p.shape == (4, 4):
+            p = p[:3, 3]
+        p = p.ravel()
+        if p.size < 2 or not np.all(np.isfinite(p[:2])):
+            return self._stop(math.nan, math.nan, "invalid", f"person position {p} not finite")
+        px, py = float(p[0]), float(p[1])
+        d = math.hypot(px, py)
+        bearing = math.atan2(py, px)
+        if d < cfg.safety_distance_m:
+            return self._stop(d, bearing, "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m")
+        if abs(bearing) > math.radians(cfg.max_bearing_deg):
+            wz = float(np.clip(cfg.turn_gain * bearing, -cfg.max_angular_rps, cfg.max_angular_rps))
+            return FollowCommand(
+                (0.0, 0.0, wz),
+                d,
+                d - cfg.desired_distance_m,
+                bearing,
+                np.zeros(2),
+                "turning",
+                f"bearing {math.degrees(bearing):.0f} deg outside +-{cfg.max_bearing_deg} deg",
+            )
+
+        Z = px
+        x = -py / px
+        e = np.array([x, math.log(Z / cfg.desired_distance_m)])
+        if not cfg.allow_reverse and e[1] < 0.0:
+            e[1] = 0.0  # visp_naoqi: Z = Z* when nearer and not reversing
+        dsdt = np.zeros(2)
+        if cfg.feedforward and velocity_b is not None:
+            w = np.asarray(velocity_b, dtype=float).ravel()
+            if w.size >= 2 and np.all(np.isfinite(w[:2])):
+                dsdt = np.array([(py * w[0] - px * w[1]) / (px * px), w[0] / px])
+        L = self.interaction_matrix(x, Z)
+        lam = cfg.gain(float(np.linalg.norm(e)))
+        rhs = -(lam * e + dsdt)
+        if cfg.use_lateral:
+            u = np.linalg.pinv(L) @ rhs
+        else:
+            uxw = np.linalg.solve(L[:, [0, 2]], rhs)
+            u = np.array([uxw[0], 0.0, uxw[1]])
+        if not cfg.allow_reverse:
+            u[0] = max(u[0], 0.0)
+        u = self._limit(u)
+        err = d - cfg.desired_distance_m
+        done = abs(err) < cfg.converged_distance_m and abs(bearing) < math.radians(
+            cfg.converged_bearing_deg
+        )
+        return FollowCommand(
+            (float(u[0]), float(u[1]), float(u[2])),
+            d,
+            err,
+            bearing,
+            e,
+            "converged" if done else "following",
+        )
+
+    def _limit(self, u: np.ndarray) -> np.ndarray:
+        """Scale the twist uniformly so that |(vx, vy)| and |wz| are within the base limits."""
+        cfg = self.config
+        scale = max(
+            1.0,
+            float(math.hypot(u[0], u[1])) / cfg.max_linear_mps,
+            abs(float(u[2])) / cfg.max_angular_rps,
+        )
+        return u / scale
+
+    def _stop(self, d: float, bearing: float, status: str, reason: str) -> FollowCommand:
+        err = d - self.config.desired_distance_m
+        return FollowCommand((0.0, 0.0, 0.0), d, err, bearing, np.zeros(2), status, reason)

@@ -1,0 +1,200 @@
+"""Constant-velocity Kalman people tracker, grace period, person-still detector."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from pepper_task.errors import ConfigError
+from perception.people import PeoplePerceptionError
+from perception.people_tracker import (
+    PeopleTracker,
+    PeopleTrackerConfig,
+    PersonStillConfig,
+    PersonStillDetector,
+)
+
+DT = 1.0 / 15.0  # [s] depth frame period
+
+
+def _odom_pose(x: float, y: float, yaw: float) -> np.ndarray:
+    M = np.eye(4)
+    c, s = math.cos(yaw), math.sin(yaw)
+    M[:2, :2] = [[c, -s], [s, c]]
+    M[:2, 3] = (x, y)
+    return M
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_velocity_and_position_estimates_converge(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    tracker = PeopleTracker()
+    v = np.array([0.4, -0.2])  # [m/s]
+    errs, verrs = [], []
+    for k in range(int(6.0 / DT)):
+        t = k * DT
+        truth = np.array([2.0, 0.5]) + v * t
+        tracker.update([truth + rng.normal(0.0, 0.04, 2)], t)
+        if t > 3.0:
+            (tr,) = tracker.visible
+            errs.append(np.linalg.norm(tr.position_odom - truth))
+            verrs.append(np.linalg.norm(tr.velocity_odom - v))
+    assert tracker.visible[0].track_id == 1
+    raw_rms = 0.04 * math.sqrt(2.0)  # [m] 2-D rms error of one raw detection
+    assert math.sqrt(np.mean(np.square(errs))) < 0.8 * raw_rms  # 30 seeds: <= 0.038 m
+    assert max(verrs) < 0.25  # 30 seeds: <= 0.20 m/s
+    assert np.mean(verrs) < 0.1  # 30 seeds: <= 0.072 m/s
+
+
+def test_id_kept_through_short_occlusion_and_dropped_after_grace_period() -> None:
+    cfg = PeopleTrackerConfig(grace_period_s=2.0)
+    tracker = PeopleTracker(cfg)
+    v = np.array([0.3, 0.0])
+    t = 0.0
+    for k in range(30):
+        t = k * DT
+        tracker.update([np.array([2.0, 0.0]) + v * t], t)
+    (tr,) = tracker.visible
+    # occlusion of 1.2 s < grace period: the track coasts in the not-visible list
+    t_occ = t
+    for k in range(1, 19):
+        up = tracker.update([], t_occ + k * DT)
+        assert up.visible == () and len(up.not_visible) == 1 and up.dropped == ()
+    coasted = tracker.not_visible[0]
+    np.testing.assert_allclose(
+        coasted.position_odom, np.array([2.0, 0.0]) + v * (t_occ + 18 * DT), atol=0.05
+    )
+    t = t_occ + 19 * DT
+    up = tracker.update([np.array([2.0, 0.0]) + v * t], t)
+    assert [p.track_id for p in up.visible] == [tr.track_id]
+    assert up.arrived == ()
+    # now gone for good: dropped exactly at the first update past the grace period
+    last = t
+    k = 0
+    while True:
+        k += 1
+        up = tracker.update([], last + k * DT)
+        if up.dropped:
+            break
+        assert k * DT <= cfg.grace_period_s + 1e-9
+    (gone,) = up.dropped
+    assert gone.track_id == tr.track_id and gone.last_seen == last
+    assert "grace period" in gone.reason
+    assert k * DT > cfg.grace_period_s and (k - 1) * DT <= cfg.grace_period_s + 1e-9
+    assert tracker.track(tr.track_id) is None and tracker.not_visible == ()
+    # the same person coming back later is a new person
+    up = tracker.update([np.array([3.0, 0.0])], last + k * DT + 0.1)
+    up = tracker.update([np.array([3.0, 0.0])], last + k * DT + 0.2)
+    assert up.arrived == (tr.track_id + 1,)
+
+
+def test_tentative_blob_is_dropped_and_never_listed() -> None:
+    tracker = PeopleTracker()
+    up = tracker.update([np.array([1.0, 1.0])], 0.0)
+    assert up.visible == () and up.arrived == ()
+    up = tracker.update([], DT)
+    assert up.visible == () and up.not_visible == ()
+    assert "tentative" in up.dropped[0].reason
+
+
+def test_two_people_keep_their_ids() -> None:
+    rng = np.random.default_rng(5)
+    tracker = PeopleTracker()
+    a0, b0 = np.array([2.0, 1.0]), np.array([2.0, -1.0])
+    va, vb = np.array([0.0, -0.3]), np.array([0.3, 0.0])
+    for k in range(60):
+        t = k * DT
+        dets = [a0 + va * t + rng.normal(0, 0.04, 2), b0 + vb * t + rng.normal(0, 0.04, 2)]
+        if k % 2:
+            dets.reverse()  # order of detections is irrelevant
+        tracker.update(dets, t)
+    ids = {p.track_id: p for p in tracker.visible}
+    assert set(ids) == {1, 2}
+    np.testing.assert_allclose(ids[1].position_odom, a0 + va * 59 * DT, atol=0.08)
+    np.testing.assert_allclose(ids[2].position_odom, b0 + vb * 59 * DT, atol=0.08)
+
+
+def test_tracking_in_odometry_frame_while_the_robot_turns() -> None:
+    """A standing person seen from a rotating, moving base has zero velocity in odom."""
+    tracker = PeopleTracker()
+    p_odom = np.array([2.5, 0.8, 0.0])
+    for k in range(60):
+        t = k * DT
+        odomMb = _odom_pose(0.2 * t, 0.0, 0.5 * t)
+        p_b = (np.linalg.inv(odomMb) @ np.append(p_odom, 1.0))[:3]
+        tracker.update([p_b], t, odomMb)
+    (tr,) = tracker.visible
+    np.testing.assert_allclose(tr.velocity_odom, [0.0, 0.0], atol=1e-6)
+    np.testing.assert_allclose(tr.position_in_base(odomMb), p_b * [1, 1, 0], atol=1e-6)
+    np.testing.assert_allclose(tr.velocity_in_base(odomMb), [0.0, 0.0, 0.0], atol=1e-6)
+    assert tracker.select_target(None, odomMb).track_id == tr.track_id
+
+
+def test_select_target_prefers_the_kept_id_then_the_nearest() -> None:
+    tracker = PeopleTracker()
+    for k in range(3):
+        tracker.update([np.array([3.0, 0.0]), np.array([1.5, 0.5])], k * DT)
+    far = min(tracker.visible, key=lambda p: -p.position_odom[0])
+    near = max(tracker.visible, key=lambda p: -p.position_odom[0])
+    assert tracker.select_target().track_id == near.track_id
+    assert tracker.select_target(far.track_id).track_id == far.track_id
+    tracker.update([np.array([1.5, 0.5])], 3 * DT)  # far one occluded: still the kept target
+    assert tracker.select_target(far.track_id).track_id == far.track_id
+    assert tracker.select_target(999).track_id == near.track_id
+
+
+def test_time_and_config_errors() -> None:
+    tracker = PeopleTracker()
+    tracker.update([], 1.0)
+    with pytest.raises(PeoplePerceptionError):
+        tracker.update([], 0.5)
+    with pytest.raises(PeoplePerceptionError):
+        tracker.update([], math.nan)
+    tracker.update([np.array([np.nan, 1.0])], 1.1)  # a non-finite detection is skipped
+    assert tracker.update([], 1.2).dropped == ()
+    with pytest.raises(ConfigError):
+        PeopleTrackerConfig(grace_period_s=0.0)
+    with pytest.raises(ConfigError):
+        PersonStillConfig(speed_threshold_mps=0.0)
+
+
+@pytest.mark.parametrize("seed", [10, 11, 12, 13, 14])
+def test_person_still_detected_after_stop_never_while_walking(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    tracker = PeopleTracker()
+    still = PersonStillDetector()
+    p = np.array([1.5, 0.0])
+    v = np.array([0.5, 0.2])  # walking [m/s]
+    t_stop = 5.0
+    first_still = None
+    for k in range(int(9.0 / DT)):
+        t = k * DT
+        if t < t_stop:
+            p = p + v * DT if k else p
+        tracker.update([p + rng.normal(0.0, 0.04, 2)], t)
+        vis = tracker.visible
+        if not vis:
+            continue
+        is_still = still.update(vis[0].speed, t)
+        if t < t_stop:
+            assert not is_still
+        elif is_still and first_still is None:
+            first_still = t
+    assert first_still is not None
+    # hold time 1.0 s plus the filter's lag to bring the speed under 0.2 m/s
+    assert 1.0 <= first_still - t_stop <= 2.5
+
+
+def test_person_still_detector_logic() -> None:
+    det = PersonStillDetector(PersonStillConfig(speed_threshold_mps=0.1, hold_time_s=0.5))
+    assert not det.update(0.05, 0.0)
+    assert not det.update(0.05, 0.4)
+    assert det.update(0.05, 0.5) and det.still_since == 0.0
+    assert not det.update(0.2, 0.6) and det.still_since is None
+    assert not det.update(0.0, 0.7)
+    assert not det.update(math.nan, 1.3)
+    assert not det.update(0.0, 1.4)
+    assert not det.update(0.0, 1.0)  # time went back: the wait restarts at 1.0
+    assert det.update(0.0, 1.5)
