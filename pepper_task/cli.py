@@ -16,18 +16,20 @@ from collections.abc import Sequence
 
 from pepper_task.errors import ConfigError, PepperTaskError
 
-# name -> module; "bench" subcommands are nested under ``pepper-task bench``.
-COMMANDS: dict[str, str] = {
-    "run": "pepper_task.run_cmd",
-    "tree": "pepper_task.tree_cmd",
-    "sim-check": "pepper_task.sim_check",
+# name -> (module, one-line help); "bench" subcommands are nested under ``pepper-task bench``.
+# A module is imported only when its subcommand is chosen, so a slow or broken module never
+# affects the others.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("pepper_task.run_cmd", "run the whole fetch-and-deliver mission headless"),
+    "tree": ("pepper_task.tree_cmd", "dump the mission tree (dot, svg, png, txt) without running"),
+    "sim-check": ("pepper_task.sim_check", "render the simulated views and measure sim speed"),
 }
-BENCHMARKS: dict[str, str] = {
-    "servo": "pepper_task.bench.servo",
-    "hand-tracker": "pepper_task.bench.hand_tracker",
-    "box-tracker": "pepper_task.bench.box_tracker",
-    "person": "pepper_task.bench.person",
-    "mission": "pepper_task.bench.mission",
+BENCHMARKS: dict[str, tuple[str, str]] = {
+    "servo": ("pepper_task.bench.servo", "hand/base PBVS convergence per DOF set and gain"),
+    "hand-tracker": ("pepper_task.bench.hand_tracker", "roundel hand tracker accuracy and speed"),
+    "box-tracker": ("pepper_task.bench.box_tracker", "model-based box tracker accuracy and speed"),
+    "person": ("pepper_task.bench.person", "people perception and following"),
+    "mission": ("pepper_task.bench.mission", "seeded mission trials per method"),
 }
 
 
@@ -38,36 +40,42 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _available(table: dict[str, str]) -> dict[str, str]:
+def _available(table: dict[str, tuple[str, str]]) -> dict[str, tuple[str, str]]:
     out = {}
-    for name, module in table.items():
+    for name, (module, help_) in table.items():
         try:
             found = importlib.util.find_spec(module) is not None
         except ModuleNotFoundError:
             found = False
         if found:
-            out[name] = module
+            out[name] = (module, help_)
     return out
 
 
-def _add(sub: argparse._SubParsersAction, name: str, module_name: str) -> None:
-    module = importlib.import_module(module_name)
-    parser = sub.add_parser(name, help=module.HELP, description=module.HELP)
-    module.add_arguments(parser)
-    parser.set_defaults(_main=module.main)
+def _add(sub: argparse._SubParsersAction, name: str, entry: tuple[str, str], load: bool) -> None:
+    module_name, help_ = entry
+    parser = sub.add_parser(name, help=help_, description=help_)
+    if load:
+        module = importlib.import_module(module_name)
+        module.add_arguments(parser)
+        parser.set_defaults(_main=module.main)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def build_parser(argv: Sequence[str] = ()) -> argparse.ArgumentParser:
+    """The parser; only the subcommand named in ``argv`` has its module imported."""
+    words = [a for a in argv if not a.startswith("-")]
+    chosen = words[0] if words else None
+    chosen_bench = words[1] if len(words) > 1 and chosen == "bench" else None
     parser = _Parser(prog="pepper-task", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    for name, module in _available(COMMANDS).items():
-        _add(sub, name, module)
+    for name, entry in _available(COMMANDS).items():
+        _add(sub, name, entry, load=name == chosen)
     benches = _available(BENCHMARKS)
     if benches:
         bench = sub.add_parser("bench", help="measure a module or the whole mission")
         bench_sub = bench.add_subparsers(dest="benchmark", required=True, parser_class=_Parser)
-        for name, module in benches.items():
-            _add(bench_sub, name, module)
+        for name, entry in benches.items():
+            _add(bench_sub, name, entry, load=name == chosen_bench)
     return parser
 
 
@@ -75,7 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args._main(args) or 0)
