@@ -1,0 +1,246 @@
+"""``SimRobot``: :class:`sim.interface.RobotInterface` on the MuJoCo world.
+
+Joints are commanded in velocity as ``pepper_control`` does (thesis chapter 6): each joint
+has a stiff position actuator whose target integrates the commanded velocity every physics
+step,
+
+.. math:: q^*_{k+1} = \\mathrm{clip}(q^*_k + \\dot q_{cmd}\\, \\Delta t, q_{min}, q_{max}),
+
+so in steady state the joint moves at exactly the commanded velocity (the actuator's
+``kp (q^* - q) - kv \\dot q`` settles at a constant lag ``kv \\dot q / kp``). Commands are
+clipped to the joints' velocity limits (URDF figures, in the MJCF).
+
+The base takes a twist (vx, vy, wz) in the base frame, clipped to 0.55 m/s (norm of vx, vy)
+and 2.0 rad/s (qibullet's limits) and rate-limited by ``BaseConfig`` accelerations; the
+planar joints' targets integrate the twist rotated into the world frame.
+
+The hand: ``set_hand(closed)`` takes 0 open ... 1 closed and drives ``RHand`` (NAOqi
+convention: 1 open, 0 closed) to ``1 - closed``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from pepper_task.errors import ConfigError
+from perception.camera import CameraIntrinsics
+from servo.kinematics import read_velocity_limits
+from sim.interface import CameraFrame, DepthFrame
+from sim.world import INTRINSICS, PEPPER_XML, World
+
+COMMANDABLE: tuple[str, ...] = (
+    "HeadYaw",
+    "HeadPitch",
+    "RShoulderPitch",
+    "RShoulderRoll",
+    "RElbowYaw",
+    "RElbowRoll",
+    "RWristYaw",
+    "RHand",
+    "LShoulderPitch",
+    "LShoulderRoll",
+    "LElbowYaw",
+    "LElbowRoll",
+    "LWristYaw",
+    "LHand",
+)
+
+
+@dataclass(frozen=True)
+class BaseConfig:
+    """Limits of the omnidirectional base (qibullet's clip; accelerations are ours)."""
+
+    max_linear: float = 0.55  # [m/s] norm of (vx, vy)
+    max_angular: float = 2.0  # [rad/s]
+    max_linear_acc: float = 1.0  # [m/s^2]
+    max_angular_acc: float = 3.0  # [rad/s^2]
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear", "max_angular", "max_linear_acc", "max_angular_acc"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise ConfigError(f"base {name} must be a positive number, got {v}")
+
+
+class SimRobot:
+    """The simulated Pepper as a controller sees it (no ground truth here)."""
+
+    def __init__(self, world: World, base: BaseConfig | None = None) -> None:
+        self.world = world
+        self.base_config = base if base is not None else BaseConfig()
+        m = world.model
+        self._vmax = read_velocity_limits(PEPPER_XML)
+        measurable = [m.joint(j).name for j in range(m.njnt) if m.jnt_type[j] == 3]  # hinges
+        self._jid = {n: m.joint(n).id for n in measurable}
+        self._qadr = {n: int(m.jnt_qposadr[j]) for n, j in self._jid.items()}
+        self._act = {n: m.actuator(n).id for n in COMMANDABLE}
+        self._range = {n: tuple(m.jnt_range[j]) for n, j in self._jid.items()}
+        self._base_act = [m.actuator(n).id for n in ("base_x", "base_y", "base_yaw")]
+        self._base_qadr = [
+            int(m.jnt_qposadr[m.joint(n).id]) for n in ("base_x", "base_y", "base_yaw")
+        ]
+        self._cmd = dict.fromkeys(COMMANDABLE, 0.0)  # [rad/s]
+        self._target = {n: float(world.data.ctrl[a]) for n, a in self._act.items()}
+        self._base_cmd = np.zeros(3)  # commanded twist (vx, vy, wz), base frame
+        self._base_twist = np.zeros(3)  # rate-limited twist being executed
+        self._base_target = np.array([world.data.ctrl[a] for a in self._base_act])
+        world.add_pre_step(self._pre_step)
+
+    # ------------------------------------------------------------------ physics hook
+    def _pre_step(self, world: World) -> None:
+        dt = world.config.physics_dt
+        ctrl = world.data.ctrl
+        for name, v in self._cmd.items():
+            if v:
+                lo, hi = self._range[name]
+                self._target[name] = min(max(self._target[name] + v * dt, lo), hi)
+            ctrl[self._act[name]] = self._target[name]
+        # base: rate limit, then integrate the world-frame velocity
+        c = self.base_config
+        dv = self._base_cmd - self._base_twist
+        lin = dv[:2]
+        n = float(np.linalg.norm(lin))
+        if n > c.max_linear_acc * dt:
+            lin = lin * (c.max_linear_acc * dt / n)
+        dw = float(np.clip(dv[2], -c.max_angular_acc * dt, c.max_angular_acc * dt))
+        self._base_twist = self._base_twist + np.array([lin[0], lin[1], dw])
+        vx, vy, wz = self._base_twist
+        yaw = self._base_target[2] + 0.5 * wz * dt
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        self._base_target += np.array([cy * vx - sy * vy, sy * vx + cy * vy, wz]) * dt
+        for a, value in zip(self._base_act, self._base_target):
+            ctrl[a] = value
+
+    def sync_targets(self) -> None:
+        """Re-read actuator targets after the world was reset or teleported."""
+        d = self.world.data
+        self._target = {n: float(d.ctrl[a]) for n, a in self._act.items()}
+        self._base_target = np.array([d.ctrl[a] for a in self._base_act])
+        self._base_twist = np.zeros(3)
+        self._cmd = dict.fromkeys(COMMANDABLE, 0.0)
+        self._base_cmd = np.zeros(3)
+
+    # ------------------------------------------------------------------ RobotInterface
+    @property
+    def time(self) -> float:
+        """Current simulation time [s]."""
+        return self.world.time
+
+    @property
+    def control_dt(self) -> float:
+        """Control period [s]."""
+        return self.world.config.control_dt
+
+    def joint_names(self) -> Sequence[str]:
+        """Commandable joints: head, both arms, both hands."""
+        return COMMANDABLE
+
+    def _check(self, names: Sequence[str], allowed: Mapping[str, object]) -> None:
+        for n in names:
+            if n not in allowed:
+                raise ConfigError(f"unknown joint {n!r}")
+
+    def joint_positions(self, names: Sequence[str] | None = None) -> np.ndarray:
+        """Measured joint angles [rad]: any hinge (legs and fingers too); default: commandable."""
+        names = COMMANDABLE if names is None else names
+        self._check(names, self._qadr)
+        q = self.world.data.qpos
+        return np.array([q[self._qadr[n]] for n in names])
+
+    def joint_limits(self, names: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(lower [rad], upper [rad], max velocity [rad/s]) per joint."""
+        self._check(names, self._qadr)
+        lo = np.array([self._range[n][0] for n in names])
+        hi = np.array([self._range[n][1] for n in names])
+        vmax = np.array([self._vmax[n] for n in names])
+        return lo, hi, vmax
+
+    def set_joint_velocities(self, velocities: Mapping[str, float]) -> None:
+        """Command joint velocities [rad/s], clipped to the limits; other joints keep theirs."""
+        self._check(list(velocities), self._cmd)
+        for name, v in velocities.items():
+            v = float(v)
+            if not math.isfinite(v):
+                raise ConfigError(f"velocity for {name!r} is not finite: {v}")
+            vmax = self._vmax[name]
+            self._cmd[name] = min(max(v, -vmax), vmax)
+
+    def set_base_velocity(self, vx: float, vy: float, wz: float) -> None:
+        """Command the base twist in the base frame [m/s, m/s, rad/s], clipped, rate-limited."""
+        cmd = np.array([vx, vy, wz], dtype=float)
+        if not np.all(np.isfinite(cmd)):
+            raise ConfigError(f"base velocity is not finite: {cmd}")
+        c = self.base_config
+        n = float(np.linalg.norm(cmd[:2]))
+        if n > c.max_linear:
+            cmd[:2] *= c.max_linear / n
+        cmd[2] = float(np.clip(cmd[2], -c.max_angular, c.max_angular))
+        self._base_cmd = cmd
+
+    def base_odometry(self) -> np.ndarray:
+        """(x [m], y [m], yaw [rad]) of the base in the odometry (= world) frame."""
+        q = self.world.data.qpos
+        return np.array([q[a] for a in self._base_qadr])
+
+    def set_hand(self, closed: float) -> None:
+        """Right hand: 0 open ... 1 closed (RHand = 1 - closed, NAOqi: 1 open)."""
+        closed = float(closed)
+        if not math.isfinite(closed):
+            raise ConfigError(f"hand command is not finite: {closed}")
+        self._cmd["RHand"] = 0.0
+        self._target["RHand"] = 1.0 - min(max(closed, 0.0), 1.0)
+
+    def camera_frame(self, name: str = "CameraBottom") -> CameraFrame | None:
+        """Newest colour frame that has arrived by now, or None."""
+        if name not in ("CameraBottom", "CameraTop"):
+            raise ConfigError(f"unknown colour camera {name!r}")
+        got = self.world.latest(name)
+        if got is None:
+            return None
+        image, stamp, seq = got
+        return CameraFrame(name, image, stamp, INTRINSICS[name], seq)
+
+    def depth_frame(self) -> DepthFrame | None:
+        """Newest depth frame that has arrived by now, or None."""
+        got = self.world.latest("CameraDepth")
+        if got is None:
+            return None
+        depth, stamp, seq = got
+        return DepthFrame("CameraDepth", depth, stamp, INTRINSICS["CameraDepth"], seq)
+
+    def camera_intrinsics(self, name: str = "CameraBottom") -> CameraIntrinsics:
+        """Intrinsics of a camera."""
+        try:
+            return INTRINSICS[name]
+        except KeyError:
+            raise ConfigError(f"unknown camera {name!r}") from None
+
+    def advance(self) -> None:
+        """Let one control period pass."""
+        self.world.step_control()
+
+    def stop(self) -> None:
+        """Zero every joint and base velocity command at once."""
+        for name in self._cmd:
+            self._cmd[name] = 0.0
+        self._base_cmd = np.zeros(3)
+
+    def is_stopped(self) -> bool:
+        """True when no joint or base velocity is being commanded."""
+        return not any(self._cmd.values()) and not np.any(self._base_cmd)
+
+    # ------------------------------------------------------------------ simulation only
+    def teleport(self, positions: Mapping[str, float]) -> None:
+        """Set joints (incl. ``base_x``, ``base_y``, ``base_yaw``) at once; tests/set-up only."""
+        import mujoco
+
+        for name, value in positions.items():
+            self.world.set_joint(name, float(value))
+        mujoco.mj_forward(self.world.model, self.world.data)
+        cmd, base_cmd = dict(self._cmd), self._base_cmd.copy()
+        self.sync_targets()
+        self._cmd, self._base_cmd = cmd, base_cmd

@@ -1,0 +1,425 @@
+"""The MuJoCo world: model, fixed-step physics, control period, cameras, seeded randomisation.
+
+:class:`World` owns ``MjModel``/``MjData``. Physics advances in fixed steps of
+``WorldConfig.physics_dt`` (2 ms); a control period (``control_dt``, 0.05 s = the thesis's
+20 Hz loop) is a whole number of physics steps. Everything runs on simulation time and is
+deterministic for a given :class:`WorldConfig` (seed included).
+
+Cameras are simulated as a real robot's: each camera exposes at its own frame rate; the image
+of an exposure at ``stamp`` becomes available ``latency`` seconds later. At an exposure the world
+only records the scene state (joint positions, mocap poses); the image is rendered from that
+record when somebody asks for it, so frames nobody reads cost nothing.
+
+Randomisation (seeded, :class:`WorldConfig`): the box pose on the table, the robot's start pose,
+the light level (a factor on the lights' diffuse colour) and the person's path.
+
+Callers that import this module must have called
+:func:`pepper_task.gl.configure_headless_gl` before ``mujoco`` is first imported (the CLI and
+the tests do).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from pepper_task.errors import ConfigError, PepperTaskError
+from perception.camera import CameraIntrinsics
+from sim.person import SCENARIOS, PersonPath, scripted_path
+
+ASSETS = Path(__file__).resolve().parent / "assets"
+SCENE_XML = ASSETS / "scene.xml"
+PEPPER_XML = ASSETS / "pepper.xml"
+BOX_TEXTURE_PNG = ASSETS / "box_texture.png"
+
+TABLE_TOP_Z = 0.70  # [m] height of the table top (scene.xml)
+BOX_HALF = (0.0225, 0.0225, 0.05)  # [m] half sizes of the box (scene.xml)
+
+# Camera intrinsics. CameraBottom/CameraTop: thesis appendix A.1 at 320x240 (both of Pepper's
+# 2-D cameras are the same part). CameraDepth: 160x120, 142.5 px focal length (scene.xml).
+DEPTH_INTRINSICS = CameraIntrinsics(px=142.5, py=142.5, u0=79.5, v0=59.5, width=160, height=120)
+INTRINSICS: dict[str, CameraIntrinsics] = {
+    "CameraBottom": CameraIntrinsics(),
+    "CameraTop": CameraIntrinsics(),
+    "CameraDepth": DEPTH_INTRINSICS,
+}
+
+
+class SimError(PepperTaskError):
+    """The simulation cannot do what was asked (bad model, unstable physics)."""
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Timing of one simulated camera."""
+
+    fps: float = 15.0  # [Hz] exposures per second (Pepper's loop in the thesis ran ~10 Hz)
+    latency: float = 0.05  # [s] from exposure until the image is available
+
+    def __post_init__(self) -> None:
+        if not (self.fps > 0 and math.isfinite(self.fps)):
+            raise ConfigError(f"camera fps must be > 0, got {self.fps}")
+        if not (self.latency >= 0 and math.isfinite(self.latency)):
+            raise ConfigError(f"camera latency must be >= 0, got {self.latency}")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    """Everything that defines one simulated episode. Same config, same episode."""
+
+    seed: int = 0
+    physics_dt: float = 0.002  # [s] fixed physics step
+    control_dt: float = 0.05  # [s] control period: the thesis's 20 Hz loop
+    randomize: bool = True  # False: the nominal box/robot/light/person below
+    # box centre on the table, relative to the table centre [m]; yaw [rad]
+    box_x_range: tuple[float, float] = (-0.30, -0.22)
+    box_y_range: tuple[float, float] = (-0.25, 0.10)
+    box_yaw_range: tuple[float, float] = (-0.5, 0.5)
+    box_nominal: tuple[float, float, float] = (-0.26, -0.10, 0.0)  # (x, y, yaw) without randomize
+    # robot start pose in the world (x [m], y [m], yaw [rad]); the table centre is at x 1.05
+    robot_x_range: tuple[float, float] = (-0.20, 0.10)
+    robot_y_range: tuple[float, float] = (-0.25, 0.25)
+    robot_yaw_range: tuple[float, float] = (-0.25, 0.25)
+    robot_nominal: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    light_range: tuple[float, float] = (0.5, 1.5)  # factor on the lights' diffuse colour
+    light_nominal: float = 1.0
+    person: str = "random"  # one of sim.person.SCENARIOS, or "random"
+    person_start_time: float = 0.0  # [s]
+    initial_joints: Mapping[str, float] = field(default_factory=dict)  # [rad] over the home key
+    bottom_camera: CameraConfig = CameraConfig(fps=15.0, latency=0.05)
+    top_camera: CameraConfig = CameraConfig(fps=15.0, latency=0.05)
+    depth_camera: CameraConfig = CameraConfig(fps=10.0, latency=0.1)
+    depth_range: tuple[float, float] = (0.4, 6.0)  # [m] valid depth; 0 outside
+    box_texture: Path | None = None  # cube texture PNG (default: sim/assets/box_texture.png)
+
+    def __post_init__(self) -> None:
+        if not (self.physics_dt > 0 and self.control_dt >= self.physics_dt):
+            raise ConfigError("need 0 < physics_dt <= control_dt")
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6:
+            raise ConfigError(
+                f"control_dt {self.control_dt} must be a multiple of physics_dt {self.physics_dt}"
+            )
+        if self.person != "random" and self.person not in SCENARIOS:
+            raise ConfigError(f"unknown person scenario {self.person!r}")
+        for name in (
+            "box_x_range",
+            "box_y_range",
+            "box_yaw_range",
+            "robot_x_range",
+            "robot_y_range",
+            "robot_yaw_range",
+            "light_range",
+            "depth_range",
+        ):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ConfigError(f"{name}: lower bound {lo} above upper bound {hi}")
+        if self.light_range[0] <= 0 or self.light_nominal <= 0:
+            raise ConfigError("light factors must be > 0")
+
+
+@dataclass(frozen=True)
+class EpisodeDraw:
+    """What the seeded randomisation chose for this episode."""
+
+    box_xyyaw: tuple[float, float, float]  # world box centre x, y [m], yaw [rad]
+    robot_xyyaw: tuple[float, float, float]  # world base pose
+    light: float
+    person: PersonPath
+
+
+@dataclass
+class _Snapshot:
+    stamp: float
+    seq: int
+    qpos: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+    image: np.ndarray | None = None
+
+
+class _CameraStream:
+    """Exposure schedule and lazily rendered frames of one camera."""
+
+    def __init__(self, name: str, config: CameraConfig, depth: bool) -> None:
+        self.name = name
+        self.config = config
+        self.depth = depth
+        self.period = 1.0 / config.fps
+        self.next_seq = 0
+        keep = math.ceil(config.latency * config.fps) + 2
+        self.snapshots: deque[_Snapshot] = deque(maxlen=keep)
+
+    def next_stamp(self) -> float:
+        return self.next_seq * self.period
+
+
+class World:
+    """MuJoCo model + data + fixed-step physics + cameras for one seeded episode."""
+
+    def __init__(
+        self,
+        config: WorldConfig | None = None,
+        spec_hook: Callable[[mujoco.MjSpec], None] | None = None,
+    ) -> None:
+        self.config = config if config is not None else WorldConfig()
+        spec = mujoco.MjSpec.from_file(str(SCENE_XML))
+        texture = self.config.box_texture or (
+            BOX_TEXTURE_PNG if BOX_TEXTURE_PNG.is_file() else None
+        )
+        if texture is not None:
+            if not Path(texture).is_file():
+                raise ConfigError(f"box texture not found: {texture}")
+            tex = spec.texture("box_tex")
+            tex.builtin = mujoco.mjtBuiltin.mjBUILTIN_NONE
+            tex.file = str(Path(texture).resolve())
+            tex.gridsize = [3, 4]
+            tex.gridlayout = ".U..LFRB.D.."
+            tex.width = 0
+            tex.height = 0
+            tex.mark = mujoco.mjtMark.mjMARK_NONE
+        if spec_hook is not None:
+            spec_hook(spec)
+        try:
+            self.model: mujoco.MjModel = spec.compile()
+        except ValueError as exc:
+            raise SimError(f"cannot compile the scene: {exc}") from exc
+        self.spec = spec
+        self.model.opt.timestep = self.config.physics_dt
+        self.data = mujoco.MjData(self.model)
+        self.substeps = round(self.config.control_dt / self.config.physics_dt)
+        self._pre_step: list[Callable[[World], None]] = []
+        self._render_data = mujoco.MjData(self.model)
+        self._renderers: dict[tuple[int, int, bool], mujoco.Renderer] = {}
+        self._light_diffuse0 = self.model.light_diffuse.copy()
+        self._headlight0 = (
+            self.model.vis.headlight.ambient.copy(),
+            self.model.vis.headlight.diffuse.copy(),
+        )
+        self._robot_scene_option = mujoco.MjvOption()  # groups 0-2: no head shell, no sites
+        self._view_scene_option = mujoco.MjvOption()
+        self._view_scene_option.geomgroup[4] = 1  # the third-person view shows the head
+        self.box_body = self.model.body("box").id
+        self.person_mocap = int(self.model.body("person").mocapid[0])
+        self._box_qadr = int(self.model.jnt_qposadr[self.model.joint("box_free").id])
+        self._box_vadr = int(self.model.jnt_dofadr[self.model.joint("box_free").id])
+        self.streams: dict[str, _CameraStream] = {
+            "CameraBottom": _CameraStream("CameraBottom", self.config.bottom_camera, False),
+            "CameraTop": _CameraStream("CameraTop", self.config.top_camera, False),
+            "CameraDepth": _CameraStream("CameraDepth", self.config.depth_camera, True),
+        }
+        self.reset()
+
+    # ------------------------------------------------------------------ episode
+    def draw_episode(self) -> EpisodeDraw:
+        """The seeded random choices of this episode (pure function of the config)."""
+        c = self.config
+        rng = np.random.default_rng(c.seed)
+        u = rng.uniform
+        table = self.model.body("table").pos
+        if c.randomize:
+            bx, by, byaw = u(*c.box_x_range), u(*c.box_y_range), u(*c.box_yaw_range)
+            rx, ry, ryaw = u(*c.robot_x_range), u(*c.robot_y_range), u(*c.robot_yaw_range)
+            light = u(*c.light_range)
+        else:
+            bx, by, byaw = c.box_nominal
+            rx, ry, ryaw = c.robot_nominal
+            light = c.light_nominal
+        kind = c.person
+        if kind == "random":
+            kind = str(rng.choice([s for s in SCENARIOS if s != "absent"]))
+        person_rng = np.random.default_rng([c.seed, 7])
+        path = scripted_path(kind, person_rng, start_time=c.person_start_time)
+        return EpisodeDraw(
+            (float(table[0] + bx), float(table[1] + by), float(byaw)),
+            (float(rx), float(ry), float(ryaw)),
+            float(light),
+            path,
+        )
+
+    def reset(self) -> None:
+        """Back to t = 0: home posture, randomised box/robot/light/person, empty camera queues."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
+        self.episode = self.draw_episode()
+        x, y, yaw = self.episode.robot_xyyaw
+        for name, value in (("base_x", x), ("base_y", y), ("base_yaw", yaw)):
+            self.set_joint(name, value)
+        for name, value in self.config.initial_joints.items():
+            self.set_joint(name, value)
+        bx, by, byaw = self.episode.box_xyyaw
+        self.set_box_pose(np.array([bx, by, TABLE_TOP_Z + BOX_HALF[2] + 1e-4]), byaw)
+        self.set_light(self.episode.light)
+        self.person_path = self.episode.person
+        self._update_person()
+        for stream in self.streams.values():
+            stream.snapshots.clear()
+            stream.next_seq = 0
+        mujoco.mj_forward(m, d)
+        self._expose_due()
+
+    def set_joint(self, name: str, value: float) -> None:
+        """Teleport a robot joint (and its position actuator's target) to ``value``."""
+        try:
+            jid = self.model.joint(name).id
+        except KeyError:
+            raise ConfigError(f"unknown joint {name!r}") from None
+        self.data.qpos[self.model.jnt_qposadr[jid]] = value
+        self.data.qvel[self.model.jnt_dofadr[jid]] = 0.0
+        try:
+            self.data.ctrl[self.model.actuator(name).id] = value
+        except KeyError:
+            pass
+        # joints coupled to this one (the fingers of a hand) follow their polynomial
+        m = self.model
+        for e in range(m.neq):
+            if m.eq_type[e] == mujoco.mjtEq.mjEQ_JOINT and m.eq_obj2id[e] == jid:
+                c = m.eq_data[e, :5]
+                j1 = m.eq_obj1id[e]
+                self.data.qpos[m.jnt_qposadr[j1]] = sum(c[k] * value**k for k in range(5))
+                self.data.qvel[m.jnt_dofadr[j1]] = 0.0
+
+    def set_box_pose(self, p: np.ndarray, yaw: float) -> None:
+        """Place the box centre at ``p`` (3,) [m] with its z axis up and the given yaw."""
+        a = self._box_qadr
+        self.data.qpos[a : a + 3] = p
+        self.data.qpos[a + 3 : a + 7] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+        self.data.qvel[self._box_vadr : self._box_vadr + 6] = 0.0
+
+    def set_light(self, factor: float) -> None:
+        """Scale every light's diffuse colour (and the headlight) by ``factor``."""
+        if not factor > 0:
+            raise ConfigError(f"light factor must be > 0, got {factor}")
+        self.light_factor = float(factor)
+        self.model.light_diffuse[:] = np.clip(self._light_diffuse0 * factor, 0.0, 1.0)
+        amb, dif = self._headlight0
+        self.model.vis.headlight.ambient[:] = np.clip(amb * factor, 0.0, 1.0)
+        self.model.vis.headlight.diffuse[:] = np.clip(dif * factor, 0.0, 1.0)
+
+    # ------------------------------------------------------------------ stepping
+    @property
+    def time(self) -> float:
+        """Simulation time [s]."""
+        return float(self.data.time)
+
+    def add_pre_step(self, callback: Callable[[World], None]) -> None:
+        """Call ``callback(world)`` before every physics step (actuator targets, ...)."""
+        self._pre_step.append(callback)
+
+    def _update_person(self) -> None:
+        x, y, yaw = self.person_path.pose(self.time)
+        self.data.mocap_pos[self.person_mocap] = [x, y, 0.0]
+        self.data.mocap_quat[self.person_mocap] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+    def step(self) -> None:
+        """One physics step of ``physics_dt``; records camera exposures that fall due."""
+        for callback in self._pre_step:
+            callback(self)
+        self._update_person()
+        mujoco.mj_step(self.model, self.data)
+        if not np.all(np.isfinite(self.data.qpos)):
+            raise SimError(f"physics diverged at t = {self.time:.3f} s")
+        self._expose_due()
+
+    def step_control(self) -> None:
+        """One control period: ``control_dt / physics_dt`` physics steps."""
+        for _ in range(self.substeps):
+            self.step()
+
+    def warnings(self) -> dict[str, int]:
+        """MuJoCo warning counters that are non-zero (e.g. contact buffer full, bad qacc)."""
+        out = {}
+        for i, w in enumerate(self.data.warning):
+            if w.number:
+                out[mujoco.mjtWarning(i).name] = int(w.number)
+        return out
+
+    # ------------------------------------------------------------------ cameras
+    def _expose_due(self) -> None:
+        t = self.time + 1e-9
+        for stream in self.streams.values():
+            while stream.next_stamp() <= t:
+                d = self.data
+                stream.snapshots.append(
+                    _Snapshot(
+                        stream.next_stamp(),
+                        stream.next_seq,
+                        d.qpos.copy(),
+                        d.mocap_pos.copy(),
+                        d.mocap_quat.copy(),
+                    )
+                )
+                stream.next_seq += 1
+
+    def _renderer(self, width: int, height: int, depth: bool) -> mujoco.Renderer:
+        key = (width, height, depth)
+        r = self._renderers.get(key)
+        if r is None:
+            r = mujoco.Renderer(self.model, height=height, width=width)
+            if depth:
+                r.enable_depth_rendering()
+            self._renderers[key] = r
+        return r
+
+    def _render_snapshot(self, stream: _CameraStream, snap: _Snapshot) -> np.ndarray:
+        rd = self._render_data
+        rd.qpos[:] = snap.qpos
+        rd.mocap_pos[:] = snap.mocap_pos
+        rd.mocap_quat[:] = snap.mocap_quat
+        rd.time = snap.stamp
+        mujoco.mj_kinematics(self.model, rd)
+        mujoco.mj_camlight(self.model, rd)
+        intr = INTRINSICS[stream.name]
+        r = self._renderer(intr.width, intr.height, stream.depth)
+        r.update_scene(rd, camera=stream.name, scene_option=self._robot_scene_option)
+        img = r.render()
+        if stream.depth:
+            lo, hi = self.config.depth_range
+            depth = np.asarray(img, dtype=np.float32)
+            depth[(depth < lo) | (depth > hi) | ~np.isfinite(depth)] = 0.0
+            return depth
+        return np.array(img, dtype=np.uint8)
+
+    def latest(self, name: str) -> tuple[np.ndarray, float, int] | None:
+        """(image, stamp, seq) of the newest frame of camera ``name`` available now, or None."""
+        stream = self.streams.get(name)
+        if stream is None:
+            raise ConfigError(f"unknown camera {name!r}; choose from {', '.join(self.streams)}")
+        now = self.time + 1e-9
+        for snap in reversed(stream.snapshots):
+            if snap.stamp + stream.config.latency <= now:
+                if snap.image is None:
+                    snap.image = self._render_snapshot(stream, snap)
+                return snap.image, snap.stamp, snap.seq
+        return None
+
+    def render_now(
+        self,
+        camera: str,
+        width: int | None = None,
+        height: int | None = None,
+        depth: bool = False,
+        robot_view: bool = True,
+    ) -> np.ndarray:
+        """Render the current state from ``camera`` immediately (evaluation and tools)."""
+        intr = INTRINSICS.get(camera)
+        w = width or (intr.width if intr else 640)
+        h = height or (intr.height if intr else 480)
+        r = self._renderer(w, h, depth)
+        option = self._robot_scene_option if robot_view else self._view_scene_option
+        r.update_scene(self.data, camera=camera, scene_option=option)
+        img = r.render()
+        return np.asarray(img, dtype=np.float32) if depth else np.array(img, dtype=np.uint8)
+
+    def close(self) -> None:
+        """Free the renderers' GL contexts."""
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()

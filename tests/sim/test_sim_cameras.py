@@ -1,0 +1,110 @@
+"""Cameras: thesis intrinsics reproduced by rendering, depth along z, frame rate and latency."""
+
+import numpy as np
+import pytest
+
+from perception.camera import CameraIntrinsics
+from servo.frames import inv
+from sim.ground_truth import GroundTruth
+from sim.robot import SimRobot
+from sim.world import World, WorldConfig
+
+# points in the bottom camera's optical frame at the robot's nominal start (m)
+POINTS_C = np.array([[0.0, 0.0, 0.6], [0.12, -0.06, 0.5], [-0.15, 0.1, 0.7], [0.2, 0.14, 0.55]])
+COLOURS = [(1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1)]  # marker 0 is red
+
+
+def _world_with_markers():
+    base = World(WorldConfig(seed=0, randomize=False, person="absent"))
+    wMc = GroundTruth(base).wMc
+    base.close()
+    pts_w = (wMc @ np.c_[POINTS_C, np.ones(len(POINTS_C))].T).T[:, :3]
+
+    def hook(spec):
+        for p, rgb in zip(pts_w, COLOURS):
+            g = spec.worldbody.add_geom()
+            g.type = 2  # sphere
+            g.size = [0.003, 0, 0]
+            g.pos = p
+            g.rgba = [*rgb, 1]
+            g.contype = 0
+            g.conaffinity = 0
+
+    return World(WorldConfig(seed=0, randomize=False, person="absent"), spec_hook=hook)
+
+
+def test_projection_with_thesis_intrinsics_matches_rendering():
+    world = _world_with_markers()
+    robot = SimRobot(world)
+    robot.advance()
+    robot.advance()
+    frame = robot.camera_frame()
+    assert frame is not None and frame.intrinsics == CameraIntrinsics()
+    cMw = inv(GroundTruth(world).wMc)
+    markers = [
+        i
+        for i in range(world.model.ngeom)
+        if any(np.allclose(world.model.geom_rgba[i], [*c, 1]) for c in COLOURS)
+    ]
+    assert len(markers) == len(POINTS_C)
+    rgba = world.model.geom_rgba.copy()
+    for geom in markers:
+        world.model.geom_rgba[markers, 3] = 0.0
+        world.model.geom_rgba[geom, 3] = 1.0
+        shown = world.render_now("CameraBottom").astype(int)
+        world.model.geom_rgba[geom, 3] = 0.0
+        hidden = world.render_now("CameraBottom").astype(int)
+        vs, us = np.nonzero(np.abs(shown - hidden).sum(axis=2) > 60)
+        assert len(us) >= 4
+        p_c = (cMw @ np.r_[world.data.geom_xpos[geom], 1.0])[:3]
+        uv = frame.intrinsics.project(p_c)[0]
+        np.testing.assert_allclose([us.mean(), vs.mean()], uv, atol=1.0)
+    world.model.geom_rgba[:] = rgba
+    # the delivered frame is the same camera: the first marker is drawn where projected too
+    img = frame.image.astype(int)
+    p_c = (cMw @ np.r_[world.data.geom_xpos[markers[0]], 1.0])[:3]
+    u, v = np.round(frame.intrinsics.project(p_c)[0]).astype(int)
+    assert img[v, u, 0] > 150 and img[v, u, 1] < 100 and img[v, u, 2] < 100
+
+
+def test_depth_is_metric_along_the_optical_axis():
+    world = World(
+        WorldConfig(seed=0, randomize=False, person="absent", initial_joints={"HeadPitch": 0.5})
+    )
+    robot = SimRobot(world)
+    for _ in range(4):
+        robot.advance()
+    frame = robot.depth_frame()
+    assert frame is not None and frame.depth.dtype == np.float32
+    gt = GroundTruth(world)
+    wMc = gt.wM("c_depth")
+    K = frame.intrinsics
+    v, u = np.mgrid[0 : K.height : 7, 0 : K.width : 7]
+    z = frame.depth[v, u]
+    valid = z > 0
+    xy = K.to_normalized(np.c_[u[valid], v[valid]])
+    p_c = np.c_[xy * z[valid][:, None], z[valid]]
+    p_w = (wMc @ np.c_[p_c, np.ones(len(p_c))].T).T[:, :3]
+    # pixels hitting the floor land on z = 0, pixels hitting the table top on z = 0.70
+    on_plane = np.minimum(np.abs(p_w[:, 2]), np.abs(p_w[:, 2] - 0.70))
+    assert valid.mean() > 0.5
+    assert np.median(on_plane) < 0.005
+    assert np.mean(on_plane < 0.02) > 0.9
+
+
+def test_frame_rate_latency_and_lazy_frames():
+    cfg = WorldConfig(seed=0, person="absent")
+    world = World(cfg)
+    robot = SimRobot(world)
+    fps, lat = cfg.bottom_camera.fps, cfg.bottom_camera.latency
+    assert robot.camera_frame() is None  # nothing has arrived at t = 0
+    seqs = []
+    for _ in range(20):
+        robot.advance()
+        f = robot.camera_frame()
+        assert f is not None
+        assert f.stamp + lat <= robot.time + 1e-9
+        assert robot.time - (f.stamp + lat) < 1.0 / fps + 1e-9  # it is the newest one
+        assert f.seq == pytest.approx(f.stamp * fps)
+        seqs.append(f.seq)
+    assert seqs == sorted(seqs) and seqs[-1] == int(np.floor((robot.time - lat) * fps + 1e-9))
