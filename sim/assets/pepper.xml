@@ -247,8 +247,10 @@
                         <!-- palm: x 0.02..0.10, y +-0.032, z 0.006..0.030 (underside faces -z) -->
                         <geom name="r_palm" class="collision" type="box" size="0.04 0.032 0.012"
                               pos="0.06 0 0.018" group="2" material="pepper_white" rgba="0.92 0.92 0.90 1"/>
-                        <!-- roundel plate 0.080 x 0.064 m (white, matte) on the back of the hand -->
-                        <geom class="visual" type="box" size="0.04 0.032 0.001" pos="0.06 0 0.031"
+                        <!-- roundel plate 0.096 x 0.080 m (white, matte) on the back of the hand: a 10 mm white
+                             margin around the outer rings, so a ring never merges with the dark hand
+                             shell during segmentation (WhyCon needs white around each ring) -->
+                        <geom class="visual" type="box" size="0.048 0.040 0.001" pos="0.06 0 0.031"
                               material="marker_white"/>
                         <!-- hand frame h: plate centre, in the plane of the white discs (top at z 0.0330) -->
                         <site name="r_hand_markers" pos="0.06 0 0.033"/>

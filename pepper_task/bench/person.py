@@ -1,0 +1,182 @@
+"""``pepper-task bench person``: people perception and following in the MuJoCo world.
+
+Each trial is one seeded episode (``sim.world.World``) with a walking person. The robot
+searches by turning in place until the tracker has a person, then runs the follow servo on the
+tracked person (depth camera -> :class:`perception.people.PeopleDetector` ->
+:class:`perception.people_tracker.PeopleTracker` -> :class:`servo.follow.FollowServo`).
+Measured against the simulator's truth (allowed here, in a benchmark):
+
+- ``detection_rate``: depth frames with the person fully in view at 1-4 m in which a
+  detection lies within 0.3 m of the true person, over all such frames;
+- ``position_err_m_median``: median horizontal error of those detections [m];
+- ``follow_distance_err_m_median``: median ``|d - Z*|`` once the servo first converged [m];
+- ``min_distance_m``: smallest true robot-person distance while following [m];
+- ``delivery_success_rate``: trials in which the person was judged still while the robot stood
+  within 0.3 m of ``Z*`` facing the person (within 10 deg).
+
+The depth camera's mount ``bMc`` is read from the simulator (the head does not move during
+following); a controller takes it from ``servo.kinematics``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from pepper_task.errors import ConfigError
+
+HELP = "measure people detection and person following in the simulated world"
+
+SCENARIOS = ("static", "straight", "turning", "stopping")
+SEARCH_WZ = 0.6  # [rad/s] turn in place while nobody is tracked
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--trials", type=int, default=4, help="number of episodes (default 4)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    parser.add_argument("--duration", type=float, default=40.0, help="simulated s per trial")
+    parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
+
+
+def _odom_pose(xyyaw: np.ndarray) -> np.ndarray:
+    c, s = math.cos(xyyaw[2]), math.sin(xyyaw[2])
+    M = np.eye(4)
+    M[:2, :2] = [[c, -s], [s, c]]
+    M[:2, 3] = xyyaw[:2]
+    return M
+
+
+def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
+    """Person (body axis) at 1-4 m and its +-0.35 m width inside the horizontal field."""
+    d = float(np.hypot(*(bMp[:2, 3] - bMc[:2, 3])))
+    if not 1.0 <= d <= 4.0:
+        return False
+    p_c = np.linalg.inv(bMc) @ np.array([bMp[0, 3], bMp[1, 3], 1.2, 1.0])
+    if p_c[2] <= 0.0:
+        return False
+    return abs(math.atan2(p_c[0], p_c[2])) + math.atan2(0.35, d) < half_fov
+
+
+def run_trial(seed: int, scenario: str, duration: float) -> dict:
+    """One episode; returns the raw per-trial measurements."""
+    from perception.people import PeopleDetector
+    from perception.people_tracker import PeopleTracker, PersonStillDetector
+    from servo.follow import FollowServo
+    from sim.ground_truth import GroundTruth
+    from sim.robot import SimRobot
+    from sim.world import World, WorldConfig
+
+    world = World(WorldConfig(seed=seed, person=scenario))
+    try:
+        robot = SimRobot(world)
+        truth = GroundTruth(world)
+        detector, tracker, servo = PeopleDetector(), PeopleTracker(), FollowServo()
+        still = PersonStillDetector()
+        last_seq, target_id = -1, None
+        in_view = hits = 0
+        pos_err: list[float] = []
+        follow_err: list[float] = []
+        distances: list[float] = []
+        converged_once = delivered = False
+        while robot.time < duration:
+            odomMb = _odom_pose(robot.base_odometry())
+            frame = robot.depth_frame()
+            if frame is not None and frame.seq != last_seq:
+                last_seq = frame.seq
+                bMc = truth.relative("b", "c_depth")
+                K = frame.intrinsics
+                half_fov = math.atan(min(K.u0, K.width - K.u0) / K.px)
+                result = detector.detect_frame(frame, bMc)
+                tracker.update(result.detections, frame.stamp, odomMb)
+                bMp = truth.bMp
+                if _in_view(bMp, bMc, half_fov):
+                    in_view += 1
+                    errs = [
+                        float(np.hypot(*(d.position_b[:2] - bMp[:2, 3]))) for d in result.detections
+                    ]
+                    if errs and min(errs) < 0.3:
+                        hits += 1
+                        pos_err.append(min(errs))
+            target = tracker.select_target(target_id, odomMb)
+            if target is None:
+                robot.set_base_velocity(0.0, 0.0, SEARCH_WZ)
+            else:
+                target_id = target.track_id
+                cmd = servo.step(target.position_in_base(odomMb), target.velocity_in_base(odomMb))
+                robot.set_base_velocity(*cmd.base_velocity)
+                bMp = truth.bMp
+                d_true = float(np.hypot(bMp[0, 3], bMp[1, 3]))
+                distances.append(d_true)
+                converged_once = converged_once or cmd.converged
+                if converged_once:
+                    follow_err.append(abs(d_true - servo.config.desired_distance_m))
+                is_still = still.update(target.speed, robot.time)
+                facing = abs(math.atan2(bMp[1, 3], bMp[0, 3])) < math.radians(10.0)
+                if is_still and facing and abs(d_true - servo.config.desired_distance_m) < 0.3:
+                    delivered = True
+            robot.advance()
+        robot.stop()
+    finally:
+        world.close()
+    return {
+        "seed": seed,
+        "scenario": scenario,
+        "frames_in_view": in_view,
+        "frames_detected": hits,
+        "position_err_m": pos_err,
+        "follow_err_m": follow_err,
+        "min_distance_m": min(distances) if distances else math.nan,
+        "delivered": delivered,
+    }
+
+
+def _median(values: list[float]) -> float:
+    return float(np.median(values)) if values else math.nan
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.trials < 1 or not args.duration > 0.0:
+        raise ConfigError("--trials must be >= 1 and --duration > 0")
+    trials = []
+    for i in range(args.trials):
+        seed = args.seed + i
+        trial = run_trial(seed, SCENARIOS[i % len(SCENARIOS)], args.duration)
+        trials.append(trial)
+        print(
+            f"trial {i} seed {seed} {trial['scenario']:9s} "
+            f"detected {trial['frames_detected']}/{trial['frames_in_view']} "
+            f"pos_err_med {_median(trial['position_err_m']):.3f} m "
+            f"follow_err_med {_median(trial['follow_err_m']):.3f} m "
+            f"min_d {trial['min_distance_m']:.2f} m delivered {trial['delivered']}"
+        )
+    in_view = sum(t["frames_in_view"] for t in trials)
+    mins = [t["min_distance_m"] for t in trials if math.isfinite(t["min_distance_m"])]
+    summary = {
+        "trials": args.trials,
+        "seed": args.seed,
+        "duration_s": args.duration,
+        "detection_rate": sum(t["frames_detected"] for t in trials) / in_view if in_view else 0.0,
+        "position_err_m_median": _median([e for t in trials for e in t["position_err_m"]]),
+        "follow_distance_err_m_median": _median([e for t in trials for e in t["follow_err_m"]]),
+        "min_distance_m": min(mins) if mins else math.nan,
+        "delivery_success_rate": sum(t["delivered"] for t in trials) / len(trials),
+        "per_trial": [
+            {k: v for k, v in t.items() if k not in ("position_err_m", "follow_err_m")}
+            for t in trials
+        ],
+    }
+    for key in (
+        "detection_rate",
+        "position_err_m_median",
+        "follow_distance_err_m_median",
+        "min_distance_m",
+        "delivery_success_rate",
+    ):
+        print(f"{key:30s} {summary[key]:.3f}")
+    if args.out is not None:
+        args.out.write_text(json.dumps(summary, indent=2))
+    return 0

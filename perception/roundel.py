@@ -1,0 +1,309 @@
+"""WhyCon roundel detection: flood-fill segmentation, ring tests and the adaptive threshold.
+
+Thesis section 4.1 and appendix A.3.1 (Krajnik et al. 2014, "A practical multirobot
+localization system"). A roundel is a black ring with a white centre. Detection of one
+roundel, as WhyCon does it:
+
+1. Segment the dark pixels (``I < tau``) connected to a seed: here OpenCV's connected
+   components (4-connectivity, the flood fill of Algorithm 1) on a small region of interest
+   around the previous detection, so that tracking costs do not grow with the image size.
+2. Outer-ring roundness: with the bounding box ``b_u x b_v`` and the segment area ``s``,
+   ``rho = rho_exp b_u b_v / s`` must be within ``1 +- tol``, ``rho_exp = pi/4 (1 - r^2)``
+   for the diameter ratio ``r = d_inner / d_outer``.
+3. The white segment at the centre of the ring's bounding box: its own roundness
+   (``rho_exp = pi / 4``), the area ratio ``s_outer / s_inner = (1 - r^2) / r^2`` and
+   concentricity (bounding-box centres closer than ``abs + ratio * size``).
+4. Circularity of the filled ellipse (ring + centre): ``4 pi sqrt(det S) / s = 1 +- tol``
+   with ``S`` the covariance of its pixels (a uniform ellipse has ``S = diag(a^2, b^2) / 4``).
+
+The threshold adapts (thesis eq. 4.1): after a hit ``tau = (mu_outer + mu_inner) / 2``, the
+mean brightness of the ring and of the centre; after a miss, it sweeps the grey range by
+binary subdivision (128, 64, 192, 32, 96, 160, 224, 16, ...) until a roundel is found.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pepper_task.errors import ConfigError
+from perception.roundel_pose import EllipseMoments
+
+
+@dataclass(frozen=True)
+class RoundelDetectorConfig:
+    """Tolerances of the ring tests (WhyCon's defaults, loosened for 320x240 images).
+
+    WhyCon (``CCircleDetect``) uses minSize 100 px, circularTolerance 0.3-0.8, ratioTolerance
+    0.8-1.0, circularityTolerance 0.02 at 640x480; Pepper's 320x240 bottom camera sees a
+    24 mm roundel at 0.6 m as an 11 px disc, so the minimum sizes are smaller and the
+    circularity tolerance wider (pixel quantisation of a small disc).
+    """
+
+    diameter_ratio: float = 10.0 / 24.0  # inner / outer diameter (HandMarkerLayout)
+    min_outer_area_px: int = 12  # ring pixels
+    min_inner_area_px: int = 2  # centre pixels
+    max_outer_area_px: int = 40000
+    roundness_tol: float = 0.45  # |rho - 1| of the ring and of the centre
+    ratio_tol: float = 0.6  # |s_outer / (areas_ratio s_inner) - 1|
+    centre_tol_abs_px: float = 2.0  # concentricity: absolute part [px]
+    centre_tol_ratio: float = 0.1  # concentricity: fraction of the ring's extent
+    circularity_tol: float = 0.2  # |4 pi sqrt(det S) / s - 1|
+    roi_margin: float = 0.6  # tracking window: ring extent times (1 + 2 margin) ...
+    roi_pad_px: int = 4  # ... plus this many pixels on each side
+    max_candidates: int = 64  # dark segments examined per full-image search
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.diameter_ratio < 1.0:
+            raise ConfigError(
+                f"roundel diameter ratio must be in (0, 1), got {self.diameter_ratio}"
+            )
+        if self.min_outer_area_px < 1 or self.min_inner_area_px < 1:
+            raise ConfigError("roundel minimum areas must be >= 1 px")
+        for name in ("roundness_tol", "ratio_tol", "circularity_tol", "roi_margin"):
+            if getattr(self, name) <= 0:
+                raise ConfigError(f"roundel detector {name} must be > 0")
+
+    @property
+    def outer_area_ratio(self) -> float:
+        """Expected ring area / bounding box area, ``pi/4 (1 - r^2)``."""
+        return np.pi / 4.0 * (1.0 - self.diameter_ratio**2)
+
+    @property
+    def areas_ratio(self) -> float:
+        """Expected ring area / centre area, ``(1 - r^2) / r^2``."""
+        r2 = self.diameter_ratio**2
+        return (1.0 - r2) / r2
+
+
+@dataclass(frozen=True)
+class Roundel:
+    """One detected roundel."""
+
+    outer: EllipseMoments  # filled outer ellipse (ring + centre pixels)
+    inner: EllipseMoments  # white centre
+    bbox: tuple[int, int, int, int]  # ring bounding box (u0, v0, u1, v1), exclusive end [px]
+    mean_outer: float  # mean grey level of the ring
+    mean_inner: float  # mean grey level of the centre
+    threshold: float  # grey level used to segment it
+
+    @property
+    def centre(self) -> np.ndarray:
+        """(2,) centroid of the filled outer ellipse [px]."""
+        return self.outer.centre
+
+    @property
+    def extent_px(self) -> float:
+        """Larger side of the bounding box [px]."""
+        return float(max(self.bbox[2] - self.bbox[0], self.bbox[3] - self.bbox[1]))
+
+    @property
+    def next_threshold(self) -> float:
+        """Thesis eq. 4.1: ``tau = (mu_outer + mu_inner) / 2``."""
+        return 0.5 * (self.mean_outer + self.mean_inner)
+
+
+def subdivision_threshold(k: int) -> float:
+    """Grey threshold of the ``k``-th consecutive miss (k >= 1), WhyCon's binary sweep.
+
+    With ``div = 2^floor(log2 k)`` and ``step = 256 / div``: ``tau = step (k - div) + step/2``,
+    i.e. 128, 64, 192, 32, 96, 160, 224, 16, 48, ... The sweep restarts after ``k = 15``
+    (step 16), the finest level WhyCon visits.
+    """
+    k = (int(k) - 1) % 15 + 1
+    div = 1 << (k.bit_length() - 1)
+    step = 256.0 / div
+    return step * (k - div) + 0.5 * step
+
+
+class AdaptiveThreshold:
+    """The segmentation threshold of one roundel: eq. 4.1 after a hit, a sweep after a miss."""
+
+    def __init__(self, initial: float = 128.0) -> None:
+        self.value = float(initial)
+        self.misses = 0
+
+    def hit(self, roundel: Roundel) -> None:
+        """Centre the threshold between the ring's and the centre's brightness."""
+        self.value = roundel.next_threshold
+        self.misses = 0
+
+    def miss(self) -> None:
+        """Move to the next threshold of the binary-subdivision sweep."""
+        self.misses += 1
+        self.value = subdivision_threshold(self.misses)
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """(H, W) uint8 grey image from (H, W, 3) RGB or (H, W) uint8."""
+    if image.ndim == 2:
+        return image
+    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
+
+
+def _moments(mask: np.ndarray, ox: int, oy: int) -> EllipseMoments | None:
+    """Centroid (in image coordinates) and covariance of a binary mask's pixels."""
+    mo = cv2.moments(mask, binaryImage=True)
+    a = mo["m00"]
+    if a <= 0:
+        return None
+    S = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / a
+    return EllipseMoments(
+        centre=np.array([mo["m10"] / a + ox, mo["m01"] / a + oy]), cov=S, area=float(a)
+    )
+
+
+def _examine(
+    grey: np.ndarray,
+    dark: np.ndarray,
+    labels: np.ndarray,
+    stat: np.ndarray,
+    label: int,
+    ox: int,
+    oy: int,
+    threshold: float,
+    cfg: RoundelDetectorConfig,
+) -> Roundel | None:
+    """Ring tests 2-4 on dark segment ``label`` of a window at image offset (ox, oy)."""
+    x, y, w, h, area = (int(v) for v in stat)
+    if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
+        return None
+    if abs(cfg.outer_area_ratio * w * h / area - 1.0) > cfg.roundness_tol:
+        return None
+    ring = labels[y : y + h, x : x + w] == label
+    white = (dark[y : y + h, x : x + w] == 0).view(np.uint8)
+    _, wl, ws, _ = cv2.connectedComponentsWithStats(white, connectivity=4)
+    li = int(wl[h // 2, w // 2])
+    if li == 0:
+        return None
+    xi, yi, wi, hi, ai = (int(v) for v in ws[li])
+    if xi == 0 or yi == 0 or xi + wi >= w or yi + hi >= h:  # not enclosed by the ring
+        return None
+    if ai < cfg.min_inner_area_px:
+        return None
+    if abs(np.pi / 4.0 * wi * hi / ai - 1.0) > cfg.roundness_tol:
+        return None
+    if abs(area / (cfg.areas_ratio * ai) - 1.0) > cfg.ratio_tol:
+        return None
+    # concentricity of the bounding-box centres (WhyCon), in pixels of the window
+    if abs((xi + 0.5 * wi) - 0.5 * w) > cfg.centre_tol_abs_px + cfg.centre_tol_ratio * w:
+        return None
+    if abs((yi + 0.5 * hi) - 0.5 * h) > cfg.centre_tol_abs_px + cfg.centre_tol_ratio * h:
+        return None
+    centre = wl == li
+    filled = (ring | centre).view(np.uint8)
+    outer = _moments(filled, ox + x, oy + y)
+    inner = _moments(centre.view(np.uint8), ox + x, oy + y)
+    if outer is None or inner is None:
+        return None
+    det = float(np.linalg.det(outer.cov))
+    if det <= 0 or abs(4.0 * np.pi * np.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
+        return None
+    g = grey[y : y + h, x : x + w]
+    return Roundel(
+        outer=outer,
+        inner=inner,
+        bbox=(ox + x, oy + y, ox + x + w, oy + y + h),
+        mean_outer=float(g[ring].mean()),
+        mean_inner=float(g[centre].mean()),
+        threshold=float(threshold),
+    )
+
+
+def _segment(
+    window: np.ndarray, threshold: float
+) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
+    """Dark mask and its 4-connected segments (the flood fill of Algorithm 1)."""
+    dark = (window < threshold).view(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=4)
+    return dark, n, labels, stats
+
+
+def _touches_image_border(stat: np.ndarray, ox: int, oy: int, shape: tuple[int, int]) -> bool:
+    x, y, w, h = (int(v) for v in stat[:4])
+    return ox + x <= 0 or oy + y <= 0 or ox + x + w >= shape[1] or oy + y + h >= shape[0]
+
+
+def find_roundel_near(
+    grey: np.ndarray,
+    centre_px: np.ndarray,
+    extent_px: float,
+    threshold: float,
+    cfg: RoundelDetectorConfig | None = None,
+) -> Roundel | None:
+    """Track one roundel in a window around its expected centre (previous or predicted).
+
+    The window is ``extent (1 + 2 roi_margin) + 2 roi_pad`` pixels wide; dark segments are
+    examined nearest first. A roundel touching the image border is rejected (truncated), one
+    touching the window border is looked for again in a window twice as large.
+    """
+    cfg = cfg or RoundelDetectorConfig()
+    H, W = grey.shape
+    cu, cv = float(centre_px[0]), float(centre_px[1])
+    if not (np.isfinite(cu) and np.isfinite(cv) and np.isfinite(extent_px)):
+        return None
+    half = 0.5 * max(extent_px, 4.0) * (1.0 + 2.0 * cfg.roi_margin) + cfg.roi_pad_px
+    for _ in range(2):
+        x0, y0 = max(int(cu - half), 0), max(int(cv - half), 0)
+        x1, y1 = min(int(cu + half) + 2, W), min(int(cv + half) + 2, H)
+        if x1 - x0 < 3 or y1 - y0 < 3:
+            return None
+        window = grey[y0:y1, x0:x1]
+        dark, n, labels, stats = _segment(window, threshold)
+        if n <= 1:
+            return None
+        st = stats[1:]
+        bc = st[:, :2] + 0.5 * st[:, 2:4] + (x0, y0)
+        order = np.argsort(np.hypot(bc[:, 0] - cu, bc[:, 1] - cv))
+        grow = False
+        for j in order[:4]:
+            s = st[j]
+            if s[4] < cfg.min_outer_area_px:
+                continue
+            if _touches_image_border(s, x0, y0, grey.shape):
+                continue
+            at_edge = s[0] == 0 or s[1] == 0 or s[0] + s[2] >= x1 - x0 or s[1] + s[3] >= y1 - y0
+            if at_edge:
+                grow = True
+                continue
+            r = _examine(window, dark, labels, s, int(j) + 1, x0, y0, threshold, cfg)
+            if r is not None:
+                return r
+        if not grow:
+            return None
+        half *= 2.0
+    return None
+
+
+def detect_roundels(
+    grey: np.ndarray, threshold: float, cfg: RoundelDetectorConfig | None = None
+) -> list[Roundel]:
+    """Every roundel in the whole image at one threshold (the search after a loss)."""
+    cfg = cfg or RoundelDetectorConfig()
+    dark, n, labels, stats = _segment(grey, threshold)
+    if n <= 1:
+        return []
+    st = stats[1:].astype(float)
+    x, y, w, h, a = st.T
+    H, W = grey.shape
+    ok = (
+        (a >= cfg.min_outer_area_px)
+        & (a <= cfg.max_outer_area_px)
+        & (w >= 3)
+        & (h >= 3)
+        & (x > 0)
+        & (y > 0)
+        & (x + w < W)
+        & (y + h < H)
+        & (np.abs(cfg.outer_area_ratio * w * h / np.maximum(a, 1.0) - 1.0) <= cfg.roundness_tol)
+    )
+    idx = np.flatnonzero(ok)
+    idx = idx[np.argsort(-a[idx])][: cfg.max_candidates]
+    out = []
+    for j in idx:
+        r = _examine(grey, dark, labels, stats[j + 1], int(j) + 1, 0, 0, threshold, cfg)
+        if r is not None:
+            out.append(r)
+    return out

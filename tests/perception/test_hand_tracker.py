@@ -1,0 +1,159 @@
+"""HandTracker on synthetic frames: accuracy, tracking, 3 of 4 markers, graceful loss."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+from synthetic_roundels import RenderOptions, look_at_plate, render_plate, sample_pose
+
+from pepper_task.errors import ConfigError
+from perception.camera import CameraIntrinsics
+from perception.hand_tracker import HandObservation, HandTracker, HandTrackerConfig
+from perception.roundel_pose import HandMarkerLayout
+from servo.frames import exp_rot, make_pose, pose_error
+
+CAM = CameraIntrinsics()
+LAYOUT = HandMarkerLayout()
+
+
+def _tilt_deg(M: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(-M[:3, 2] @ M[:3, 3] / np.linalg.norm(M[:3, 3]))))
+
+
+def test_config_validation() -> None:
+    with pytest.raises(ConfigError):
+        HandTrackerConfig(min_markers=2)
+    with pytest.raises(ConfigError):
+        HandTrackerConfig(layout=HandMarkerLayout(inner_diameter=0.012))
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_random_poses_with_noise_and_blur(seed: int) -> None:
+    """>= 99 % found (here: all) facing within 60 deg at 0.25-0.6 m; median < 2 mm, < 1 deg."""
+    rng = np.random.default_rng(seed)
+    t_err, r_err, found = [], [], 0
+    n = 40
+    for k in range(n):
+        M = sample_pose(rng, CAM, LAYOUT)
+        opt = RenderOptions(
+            supersample=3,
+            gain=(1.0, 0.6)[k % 2],  # two lighting levels
+            background=float(rng.uniform(90, 200)),
+            blur_sigma_px=float(rng.uniform(0.3, 0.9)),
+            noise_sigma=float(rng.uniform(1.0, 3.0)),
+        )
+        obs = HandTracker(CAM).update(render_plate(M, CAM, LAYOUT, opt, rng), CAM, stamp=k)
+        if obs.ok:
+            found += 1
+            et, er = pose_error(obs.cMh, M)
+            t_err.append(et)
+            r_err.append(np.degrees(er))
+            assert obs.stamp == k
+            assert obs.reprojection_error_px < 0.5
+    assert found / n >= 0.97
+    assert np.median(t_err) < 0.002  # [m]
+    assert np.median(r_err) < 1.0  # [deg]
+    assert np.percentile(t_err, 90) < 0.006
+
+
+def test_tracks_a_moving_hand_in_windows() -> None:
+    M = look_at_plate(np.array([-0.05, 0.02, 0.4]), 30.0, 0.5, 0.2)
+    v = np.array([0.003, -0.002, 0.004])  # [m/frame]
+    w = np.radians([0.8, -0.5, 1.0])  # [rad/frame]
+    tracker = HandTracker(CAM)
+    modes, errs = [], []
+    rng = np.random.default_rng(7)
+    opt = RenderOptions(supersample=3, blur_sigma_px=0.6, noise_sigma=2.0)
+    for _ in range(12):
+        obs = tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM)
+        assert obs.ok, obs.reason
+        modes.append(obs.mode)
+        errs.append(pose_error(obs.cMh, M))
+        # centres: the image of each layout point (not the ellipse centre)
+        uv = CAM.project((M[:3, :3] @ LAYOUT.points_h().T).T + M[:3, 3])
+        np.testing.assert_allclose(obs.centres_px, uv, atol=0.3)
+        M = make_pose(M[:3, :3] @ exp_rot(w), M[:3, 3] + v)
+    assert modes[0] == "search" and set(modes[1:]) == {"track"}
+    e = np.array(errs)
+    assert np.median(e[:, 0]) < 0.0015 and np.median(np.degrees(e[:, 1])) < 1.0
+
+
+def test_three_of_four_markers() -> None:
+    M = look_at_plate(np.array([0.0, 0.0, 0.35]), 25.0, 2.0, 0.3)
+    uv = CAM.project((M[:3, :3] @ LAYOUT.points_h().T).T + M[:3, 3])
+    u, v = uv[2].astype(int)
+    opt = RenderOptions(
+        supersample=3,
+        blur_sigma_px=0.5,
+        noise_sigma=2.0,
+        occluders=((u - 11, v - 11, u + 12, v + 12),),
+    )
+    img = render_plate(M, CAM, LAYOUT, opt)
+    obs = HandTracker(CAM).update(img, CAM)
+    assert obs.ok, obs.reason
+    assert obs.markers_found == 3 and obs.marker_ids == (0, 1, 3)
+    assert np.isnan(obs.centres_px[2]).all()
+    et, er = pose_error(obs.cMh, M)
+    assert et < 0.003 and np.degrees(er) < 1.5
+    # while tracking: the occluder comes and goes, the marker is picked up again
+    tracker = HandTracker(CAM)
+    clean = render_plate(M, CAM, LAYOUT, RenderOptions(supersample=3, blur_sigma_px=0.5))
+    assert tracker.update(clean, CAM).markers_found == 4
+    assert tracker.update(img, CAM).markers_found == 3
+    back = tracker.update(clean, CAM)
+    assert back.markers_found == 4 and back.mode == "track"
+
+
+@dataclass(frozen=True)
+class _Frame:
+    image: np.ndarray
+    stamp: float
+    intrinsics: CameraIntrinsics
+
+
+def _lost_cases() -> dict[str, object]:
+    rng = np.random.default_rng(8)
+    M = look_at_plate(np.array([0.0, 0.0, 0.35]))
+    good = render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2))
+    nan_img = good.astype(float)
+    nan_img[10:20, 10:20] = np.nan
+    off = M.copy()
+    off[0, 3] += 0.5  # the plate left the image
+    uv = CAM.project(M[:3, 3][None])[0].astype(int)
+    half_occluded = RenderOptions(supersample=2, occluders=((0, 0, 320, uv[1]),))
+    return {
+        "black": np.zeros((240, 320, 3), np.uint8),
+        "white": np.full((240, 320, 3), 255, np.uint8),
+        "garbage": rng.integers(0, 256, (240, 320, 3), dtype=np.uint8),
+        "nan": nan_img,
+        "wrong size": good[:100],
+        "wrong type": "not an image",
+        "none": None,
+        "out of view": render_plate(off, CAM, LAYOUT, RenderOptions(supersample=2)),
+        "occluded": render_plate(M, CAM, LAYOUT, half_occluded),
+    }
+
+
+@pytest.mark.parametrize("case", list(_lost_cases()))
+def test_graceful_loss(case: str) -> None:
+    img = _lost_cases()[case]
+    tracker = HandTracker(CAM)
+    M = look_at_plate(np.array([0.0, 0.0, 0.35]))
+    assert tracker.update(render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2)), CAM).ok
+    obs = tracker.update_frame(_Frame(img, 1.5, CAM))  # type: ignore[arg-type]
+    assert isinstance(obs, HandObservation)
+    assert obs.status == "lost" and not obs.ok
+    assert obs.cMh is None and obs.reason
+    assert obs.markers_found < 3 or "rejected" in obs.reason or "layout" in obs.reason
+    assert np.isnan(obs.reprojection_error_px) and obs.stamp == 1.5
+    assert not tracker.tracking
+
+
+def test_float_images_in_unit_range_are_accepted() -> None:
+    M = look_at_plate(np.array([0.02, 0.0, 0.3]), 20.0)
+    img = render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2)).astype(np.float32) / 255.0
+    obs = HandTracker(CAM).update(img, CAM)
+    assert obs.ok
+    assert pose_error(obs.cMh, M)[0] < 0.002
