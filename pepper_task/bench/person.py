@@ -11,8 +11,10 @@ Measured against the simulator's truth (allowed here, in a benchmark):
 - ``position_err_m_median``: median horizontal error of those detections [m];
 - ``follow_distance_err_m_median``: median ``|d - Z*|`` once the servo first converged [m];
 - ``min_distance_m``: smallest true robot-person distance while following [m];
-- ``delivery_success_rate``: trials in which the person was judged still while the robot stood
-  within 0.3 m of ``Z*`` facing the person (within 10 deg).
+- ``handover_ready_rate``: trials in which the person was judged still while the robot stood
+  within 0.3 m of ``Z*`` facing the person (within 10 deg): the moment delivery would start;
+- ``delivery_success_rate``: ``null`` here: this bench runs no arm and no box, so it cannot tell
+  whether a box reached the person; the mission benchmark measures delivery.
 
 The depth camera's mount ``bMc`` is read from the simulator (the head does not move during
 following); a controller takes it from ``servo.kinematics``.
@@ -81,7 +83,7 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
         pos_err: list[float] = []
         follow_err: list[float] = []
         distances: list[float] = []
-        converged_once = delivered = False
+        converged_once = ready = False
         while robot.time < duration:
             odomMb = _odom_pose(robot.base_odometry())
             frame = robot.depth_frame()
@@ -117,7 +119,7 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
                 is_still = still.update(target.speed, robot.time)
                 facing = abs(math.atan2(bMp[1, 3], bMp[0, 3])) < math.radians(10.0)
                 if is_still and facing and abs(d_true - servo.config.desired_distance_m) < 0.3:
-                    delivered = True
+                    ready = True
             robot.advance()
         robot.stop()
     finally:
@@ -130,7 +132,7 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
         "position_err_m": pos_err,
         "follow_err_m": follow_err,
         "min_distance_m": min(distances) if distances else math.nan,
-        "delivered": delivered,
+        "handover_ready": ready,
     }
 
 
@@ -151,7 +153,7 @@ def main(args: argparse.Namespace) -> int:
             f"detected {trial['frames_detected']}/{trial['frames_in_view']} "
             f"pos_err_med {_median(trial['position_err_m']):.3f} m "
             f"follow_err_med {_median(trial['follow_err_m']):.3f} m "
-            f"min_d {trial['min_distance_m']:.2f} m delivered {trial['delivered']}"
+            f"min_d {trial['min_distance_m']:.2f} m handover-ready {trial['handover_ready']}"
         )
     in_view = sum(t["frames_in_view"] for t in trials)
     mins = [t["min_distance_m"] for t in trials if math.isfinite(t["min_distance_m"])]
@@ -163,7 +165,8 @@ def main(args: argparse.Namespace) -> int:
         "position_err_m_median": _median([e for t in trials for e in t["position_err_m"]]),
         "follow_distance_err_m_median": _median([e for t in trials for e in t["follow_err_m"]]),
         "min_distance_m": min(mins) if mins else math.nan,
-        "delivery_success_rate": sum(t["delivered"] for t in trials) / len(trials),
+        "handover_ready_rate": sum(t["handover_ready"] for t in trials) / len(trials),
+        "delivery_success_rate": None,
         "per_trial": [
             {k: v for k, v in t.items() if k not in ("position_err_m", "follow_err_m")}
             for t in trials
@@ -174,9 +177,10 @@ def main(args: argparse.Namespace) -> int:
         "position_err_m_median",
         "follow_distance_err_m_median",
         "min_distance_m",
-        "delivery_success_rate",
+        "handover_ready_rate",
     ):
         print(f"{key:30s} {summary[key]:.3f}")
+    print(f"{'delivery_success_rate':30s} n/a (no arm or box in this bench: see bench mission)")
     if args.out is not None:
         args.out.write_text(json.dumps(summary, indent=2))
     return 0
