@@ -81,7 +81,7 @@ def run(frames: int, seed: int, sequence: int = 20) -> dict:
 
     if frames < 1 or sequence < 2:
         raise ConfigError("--frames must be >= 1 and --sequence >= 2")
-    syn = _load_renderer()
+    import perception.synthetic as syn
     cv2.setNumThreads(1)
     cam = CameraIntrinsics()
     tracker = HandTracker(cam)
