@@ -37,8 +37,8 @@
     <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.42 0.42 0.40" rgb2="0.36 0.36 0.34"
              width="256" height="256"/>
     <material name="floor" texture="floor_tex" texrepeat="8 8" reflectance="0" specular="0.1"/>
-    <!-- medium grey-brown wood: the box tracker's contrast assumption -->
-    <material name="table_top" rgba="0.52 0.42 0.32 1" specular="0.1" shininess="0.1"/>
+    <!-- neutral medium grey: no hue of its own, so the box detector segments the faces by hue -->
+    <material name="table_top" rgba="0.5 0.5 0.5 1" specular="0.1" shininess="0.1"/>
     <material name="table_leg" rgba="0.25 0.22 0.2 1"/>
     <texture name="box_tex" type="cube" builtin="checker" rgb1="0.9 0.1 0.1" rgb2="0.95 0.95 0.9"
              width="64" height="64" mark="edge" markrgb="0.05 0.05 0.05"/>

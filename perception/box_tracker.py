@@ -1,0 +1,273 @@
+"""Hybrid model-based box tracker (moving edges + KLT + robust VVS) that initialises itself.
+
+Thesis chapter 5 and appendix A.4 (ViSP ``vpMbEdgeKltTracker``), without the mouse clicks:
+
+* **initialising**: :class:`perception.box_detector.BoxDetector` proposes poses from the face
+  colours; each is refined coarse-to-fine by moving edges + VVS (search ranges
+  ``init_ranges``) and scored by edge quality and texture agreement; the best one above
+  ``init_quality`` starts the tracking (KLT points are seeded on it);
+* **tracking**: KLT points are tracked, the moving edges searched from the previous pose, and
+  the pose re-estimated by robust VVS on both (two passes, the second with a short range);
+* **lost / not_in_view**: when the quality falls below ``quality_threshold`` the tracker
+  re-detects in the same frame; "not_in_view" when no face of the box is seen at all, "lost"
+  when the box is seen but no pose could be confirmed.
+
+Quality in [0, 1]: the geometric mean of the edge figure ``q_e = sum_i w_i / N_expected``
+(M-estimator weight mass of the edge sites over the sites expected on the visible lines inside
+the image) and the colour figure ``q_c`` (fraction of label samples, projected with the pose,
+showing their face's hue): ``q = sqrt(q_e q_c)``; ViSP's good-moving threshold 40% is the
+default gate.
+
+Light changes: the grey image is normalised to a median of 128 grey levels before tracking
+(a global gain cancels), and the moving-edge contrast is re-learnt when it jumps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+from pepper_task.errors import ConfigError
+from perception.box_detector import BoxDetector, BoxDetectorConfig
+from perception.box_model import DEFAULT_MODEL, BoxModel
+from perception.camera import CameraIntrinsics
+from perception.klt import KltConfig, KltTracker
+from perception.moving_edges import EdgeSites, MovingEdgeConfig, track_lines
+from perception.vvs import VVSConfig, VVSResult, solve_pose
+from servo.frames import pose_error
+
+STATUSES = ("tracking", "initialising", "lost", "not_in_view")
+
+
+def _symmetries() -> list[np.ndarray]:
+    """The 8 rotations ``oMo'`` mapping the box (square x-y section) onto itself."""
+    out = []
+    for flip in (np.eye(3), np.diag([1.0, -1.0, -1.0])):
+        for k in range(4):
+            c, s = np.cos(k * np.pi / 2), np.sin(k * np.pi / 2)
+            M = np.eye(4)
+            M[:3, :3] = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]) @ flip
+            out.append(M)
+    return out
+
+
+_SYMMETRIES = _symmetries()
+
+
+@dataclass(frozen=True)
+class BoxTrackerConfig:
+    """Box tracker settings (thesis appendix A.4 inside ``moving_edges`` and ``klt``)."""
+
+    moving_edges: MovingEdgeConfig = field(default_factory=MovingEdgeConfig)
+    klt: KltConfig = field(default_factory=KltConfig)
+    vvs: VVSConfig = field(default_factory=VVSConfig)
+    detector: BoxDetectorConfig = field(default_factory=BoxDetectorConfig)
+    use_klt: bool = True
+    quality_threshold: float = 0.4  # good moving threshold 40% (table A.2)
+    init_quality: float = 0.55  # edge quality to accept a detected pose
+    init_min_ncc: float = 0.0  # texture agreement (NCC) to accept a detected pose
+    init_min_hue: float = 0.45  # fraction of face samples of the right colour to accept it
+    upright_prior: bool = True  # the box stands on its bottom face, the camera is not upside down
+    init_ranges: tuple[int, ...] = (12, 8, 4, 2)  # [px] coarse-to-fine search at initialisation
+    track_ranges: tuple[int, ...] = (6, 2)  # [px] search ranges of the two tracking passes
+    max_candidates: int = 4  # detector hypotheses refined per initialisation
+    normalise_light: bool = True
+    min_sites: int = 16  # quality denominator floor: fewer expected sites cannot score 1
+    max_range_fraction: float = 0.3  # search range <= this x the box's apparent width
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.quality_threshold <= 1 or not 0 <= self.init_quality <= 1:
+            raise ConfigError("box tracker: quality thresholds must be in [0, 1]")
+        if not self.init_ranges or not self.track_ranges:
+            raise ConfigError("box tracker: empty search ranges")
+
+
+@dataclass(frozen=True)
+class BoxObservation:
+    """What the tracker reports for one frame."""
+
+    status: str  # "tracking" | "initialising" | "lost" | "not_in_view"
+    reason: str  # human-readable cause of the status
+    cMo: np.ndarray | None  # (4, 4) pose of the box in the camera optical frame
+    quality: float  # [0, 1]
+    n_edge_points: int  # edge sites used (weight > 0.5)
+    n_klt_points: int  # KLT points used (weight > 0.5)
+    residual_px: float  # weighted RMS residual [px]
+    stamp: float  # [s] exposure time of the image
+
+
+@dataclass
+class _Fit:
+    cMo: np.ndarray
+    quality: float
+    vvs: VVSResult
+    sites: EdgeSites
+
+
+class BoxTracker:
+    """Markerless box tracker: ``process`` each frame; it (re)initialises itself."""
+
+    def __init__(self, model: BoxModel | None = None, config: BoxTrackerConfig | None = None):
+        self.model = model or BoxModel.load(DEFAULT_MODEL)
+        self.config = config or BoxTrackerConfig()
+        self.detector = BoxDetector(self.model, self.config.detector)
+        self.klt = KltTracker(self.model, self.config.klt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the pose; the next frame is initialised from scratch."""
+        self.cMo: np.ndarray | None = None
+        self._contrast: dict = {}
+        self.klt.reset()
+        self.n_initialisations = 0
+
+    # ------------------------------------------------------------------ helpers
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        g = g.astype(np.float32)
+        if self.config.normalise_light:
+            med = float(np.median(g[::4, ::4]))
+            if med > 1.0:
+                g *= 128.0 / med
+        return g
+
+    def _fit(
+        self,
+        grey: np.ndarray,
+        cMo: np.ndarray,
+        K: CameraIntrinsics,
+        ranges: tuple[int, ...],
+        use_klt: bool,
+        contrast: dict,
+    ) -> _Fit:
+        """Moving edges + VVS passes from ``cMo``."""
+        res: VVSResult | None = None
+        used: EdgeSites | None = None
+        box_px = K.px * float(np.min(self.model.size)) / max(float(cMo[2, 3]), 1e-3)
+        for rng in ranges:
+            # never search further than a fraction of the box's apparent size
+            rng = int(max(2, min(rng, round(self.config.max_range_fraction * box_px))))
+            lines = self.model.tracked_lines(cMo)
+            sites = track_lines(
+                grey, cMo, lines, K, self.config.moving_edges, contrast, search_range=rng
+            )
+            kx = self.klt.X if use_klt and len(self.klt.points) else None
+            km = self.klt.points.astype(float) if kx is not None else None
+            if sites.n_found < 6 and kx is None:
+                break
+            res = solve_pose(cMo, K, sites.P0, sites.P1, sites.points, kx, km, self.config.vvs)
+            cMo = res.cMo
+            used = sites
+            contrast = {**contrast, **sites.line_contrast}
+        if res is None or used is None:
+            empty = solve_pose(cMo, K, config=VVSConfig(max_iterations=1))
+            return _Fit(cMo, 0.0, empty, track_lines(grey, cMo, [], K))
+        q = float(res.edge_weights.sum()) / max(used.n_expected, self.config.min_sites)
+        return _Fit(cMo, min(1.0, q), res, used)
+
+    def _texture_score(self, grey: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics) -> float:
+        cos = self.model.face_cosines(cMo)
+        scores = [self.detector._ncc(k, grey, cMo, K) for k in range(6) if cos[k] > 0.25]
+        return float(np.mean(scores)) if scores else -1.0
+
+    def _observation(
+        self, status: str, reason: str, fit: _Fit | None, stamp: float
+    ) -> BoxObservation:
+        if fit is None:
+            return BoxObservation(status, reason, None, 0.0, 0, 0, float("nan"), stamp)
+        return BoxObservation(
+            status=status,
+            reason=reason,
+            cMo=fit.cMo.copy() if status in ("tracking", "initialising") else None,
+            quality=fit.quality,
+            n_edge_points=int((fit.vvs.edge_weights > 0.5).sum()),
+            n_klt_points=int((fit.vvs.klt_weights > 0.5).sum()),
+            residual_px=fit.vvs.residual_px,
+            stamp=stamp,
+        )
+
+    # ------------------------------------------------------------------ main
+    def _initialise(
+        self, image: np.ndarray, grey: np.ndarray, K: CameraIntrinsics, stamp: float, why: str
+    ) -> BoxObservation:
+        cfg = self.config
+        cands = self.detector.candidates(image, K, cfg.max_candidates)
+        if not cands:
+            self.cMo = None
+            return self._observation("not_in_view", f"{why}; no box face in the image", None, stamp)
+        self.klt.reset()
+        best: _Fit | None = None
+        tried: list[np.ndarray] = []
+        for det in cands:
+            if any(pose_error(det.cMo, c)[0] < 0.005 for c in tried):
+                continue
+            tried.append(det.cMo)
+            fit = self._fit(grey, det.cMo, K, cfg.init_ranges, False, {})
+            moved = np.linalg.norm(fit.cMo[:3, 3] - det.cMo[:3, 3])
+            if moved > 0.5 * np.linalg.norm(det.cMo[:3, 3]) or fit.cMo[2, 3] <= 0.05:
+                continue
+            if best is None or fit.quality > best.quality:
+                best = fit
+        if best is None:
+            self.cMo = None
+            return self._observation("lost", f"{why}; box seen, no pose converged", None, stamp)
+        # The box's geometry is symmetric (square section): the texture picks the symmetry.
+        raw = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+        scored = []
+        for S in _SYMMETRIES:
+            c = best.cMo @ S
+            if cfg.upright_prior and c[1, 2] > 0.0:  # box z must point up in the image
+                continue
+            hue = self.detector.hue_agreement(hsv, c, K)
+            ncc = self._texture_score(raw, c, K)
+            scored.append((hue + 0.5 * ncc, ncc, hue, S))
+        _, ncc, hue, S = max(scored, key=lambda x: x[0])
+        fit = _Fit(best.cMo @ S, best.quality, best.vvs, best.sites)
+        if not np.allclose(S, np.eye(4)):
+            fit = self._fit(grey, fit.cMo, K, cfg.init_ranges[-1:], False, {})
+        self.n_initialisations += 1
+        if fit.quality < cfg.init_quality or ncc < cfg.init_min_ncc or hue < cfg.init_min_hue:
+            self.cMo = None
+            return self._observation(
+                "lost",
+                f"{why}; box seen but not confirmed (quality {fit.quality:.2f}, "
+                f"texture {ncc:.2f}, colour {hue:.2f})",
+                fit,
+                stamp,
+            )
+        self.cMo = fit.cMo
+        self._contrast = dict(fit.sites.line_contrast)
+        if cfg.use_klt:
+            self.klt.seed(np.clip(grey, 0, 255).astype(np.uint8), fit.cMo, K)
+        return self._observation("initialising", f"{why}; detected and refined", fit, stamp)
+
+    def process(
+        self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
+    ) -> BoxObservation:
+        """Track (or find) the box in one RGB uint8 image exposed at ``stamp`` [s]."""
+        cfg = self.config
+        K = intrinsics
+        grey = self._grey(image)
+        if self.cMo is None:
+            return self._initialise(image, grey, K, stamp, "no pose yet")
+        grey8 = np.clip(grey, 0, 255).astype(np.uint8)
+        use_klt = cfg.use_klt and self.klt.track(grey8) > 0
+        fit = self._fit(grey, self.cMo, K, cfg.track_ranges, use_klt, self._contrast)
+        # the colours must still be where the pose puts the faces (catches a wrong lock)
+        hue = self.detector.hue_agreement(cv2.cvtColor(image, cv2.COLOR_RGB2HSV), fit.cMo, K)
+        fit.quality = float(np.sqrt(fit.quality * hue))
+        if fit.quality < cfg.quality_threshold or not np.all(np.isfinite(fit.cMo)):
+            self.cMo = None
+            return self._initialise(
+                image, grey, K, stamp, f"tracking quality {fit.quality:.2f} too low"
+            )
+        self.cMo = fit.cMo
+        self._contrast.update(fit.sites.line_contrast)
+        if use_klt and len(fit.vvs.klt_weights) == len(self.klt.points):
+            self.klt.keep(fit.vvs.klt_weights > 0.0)
+        if cfg.use_klt and self.klt.needs_reseed():
+            self.klt.seed(grey8, fit.cMo, K)
+        return self._observation("tracking", "edges and KLT agree", fit, stamp)

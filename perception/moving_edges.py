@@ -1,0 +1,247 @@
+"""Moving edges (thesis section 5.1.2; ViSP ``vpMe`` / ``vpMeLine``; Bouthemy 1989).
+
+For every model line visible from the predicted pose, sites are sampled every
+``sample_step`` pixels along its projection. Each site searches along the line's image normal
+``n`` (pointing away from the face interior) for the intensity step the model predicts:
+
+* the grey image is sampled (bilinear) on a ``mask_size x mask_size`` grid aligned with the
+  edge, around every candidate ``p + k n``, ``k = -range .. range`` (integer pixels): this
+  evaluates Bouthemy's oriented convolution mask exactly at the line's angle instead of
+  picking one of 180 pre-rotated masks;
+* the mask ``M(i, j) = sign(i)`` (i across the edge, j along it, the centre row 0) scaled by
+  100 as ViSP's masks, so a step of dI grey levels gives the likelihood
+  ``|sum M I| = 100 * 2 * mask_size * dI / 2 = 1000 dI`` for the 5x5 mask;
+* a candidate must have the model's polarity (``polarity * response > likelihood_threshold``),
+  be a local maximum along the normal and, when the line's contrast ``E`` of the previous frame
+  is known, lie within the contrast tolerance ``(1 - mu1) E <= response <= (1 + mu2) E``;
+  the strongest such candidate wins, refined to sub-pixel by a parabola through its
+  neighbours;
+* a line whose fraction of found sites is below ``good_moving_threshold`` is dropped
+  (ViSP: too few good moving-edge points). If the tolerance rejects it but the polarity test
+  alone would keep it, the contrast is re-learnt (sudden light changes).
+
+The error fed to the VVS is the distance from each found site to the projected model line.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from pepper_task.errors import ConfigError
+from perception.box_model import ModelLine
+from perception.camera import CameraIntrinsics
+
+
+@dataclass(frozen=True)
+class MovingEdgeConfig:
+    """Moving-edge settings; defaults from thesis appendix A.4, table A.2."""
+
+    mask_size: int = 5  # convolution mask 5x5 [px] (table A.2)
+    likelihood_threshold: float = 1000.0  # likelihood test (table A.2), ViSP +-100 mask units
+    mu1: float = 0.5  # contrast tolerance, lower 50% (table A.2)
+    mu2: float = 0.5  # contrast tolerance, upper 50% (table A.2)
+    sample_step: float = 4.0  # [px] between sites (table A.2)
+    good_moving_threshold: float = 0.4  # keep a line with >= 40% sites found (table A.2)
+    range: int = 6  # [px] search half-length along the normal (ViSP vpMe::setRange)
+    end_margin: float = 3.0  # [px] no sites this close to a segment's projected ends
+    min_length: float = 10.0  # [px] shorter projected lines are not tracked
+
+    def __post_init__(self) -> None:
+        if self.mask_size < 3 or self.mask_size % 2 == 0:
+            raise ConfigError("moving edges: mask_size must be odd and >= 3")
+        if self.sample_step <= 0 or self.range < 1 or not 0 <= self.good_moving_threshold <= 1:
+            raise ConfigError(f"invalid moving-edge config: {self}")
+        if not (0 <= self.mu1 <= 1 and self.mu2 >= 0):
+            raise ConfigError("moving edges: contrast tolerance out of range")
+
+
+@dataclass(frozen=True)
+class EdgeSites:
+    """Sites found in one image (inputs to :func:`perception.vvs.solve_pose`)."""
+
+    points: np.ndarray  # (N, 2) [px] measured edge positions
+    P0: np.ndarray  # (N, 3) [m] first end of each site's model line (in o)
+    P1: np.ndarray  # (N, 3) [m] second end
+    line: np.ndarray  # (N,) index into the ``lines`` list given to track_lines
+    contrast: np.ndarray  # (N,) signed likelihood of the chosen candidate
+    n_expected: int  # sites sampled on lines that were searched
+    n_lines: int  # lines searched
+    line_contrast: dict  # line key -> median contrast of its found sites
+
+    @property
+    def n_found(self) -> int:
+        return len(self.points)
+
+
+def line_key(line: ModelLine) -> tuple:
+    """Hashable identity of a model line across frames."""
+    return (line.kind, *np.round(np.concatenate([line.p0, line.p1]) * 1e4).astype(int).tolist())
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """float32 grey image from RGB uint8 (or pass a grey image through)."""
+    if image.ndim == 3:
+        return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
+    return image.astype(np.float32, copy=False)
+
+
+def _empty(n_expected: int, n_lines: int, contrast: dict) -> EdgeSites:
+    return EdgeSites(
+        np.zeros((0, 2)),
+        np.zeros((0, 3)),
+        np.zeros((0, 3)),
+        np.zeros(0, int),
+        np.zeros(0),
+        n_expected,
+        n_lines,
+        contrast,
+    )
+
+
+def track_lines(
+    grey: np.ndarray,
+    cMo: np.ndarray,
+    lines: list[ModelLine],
+    K: CameraIntrinsics,
+    config: MovingEdgeConfig | None = None,
+    expected_contrast: dict | None = None,
+    search_range: int | None = None,
+) -> EdgeSites:
+    """Search every line's sites along its normal in ``grey`` (float32), from pose ``cMo``."""
+    cfg = config or MovingEdgeConfig()
+    R_ = cfg.range if search_range is None else int(search_range)
+    half = cfg.mask_size // 2
+    H, W = grey.shape
+    margin = R_ + half + 2
+    R, t = cMo[:3, :3], cMo[:3, 3]
+    site_p, site_n, site_t, site_line = [], [], [], []
+    n_lines = 0
+    for li, line in enumerate(lines):
+        c0, c1 = R @ line.p0 + t, R @ line.p1 + t
+        if c0[2] < 0.02 or c1[2] < 0.02:
+            continue
+        a, b = K.project(np.stack([c0, c1]))
+        d = b - a
+        length = float(np.hypot(*d))
+        if length < cfg.min_length:
+            continue
+        tdir = d / length
+        n = np.array([-tdir[1], tdir[0]])
+        mid = 0.5 * (line.p0 + line.p1)
+        q0, q1 = K.project(np.stack([R @ mid + t, R @ (mid + 0.002 * line.outward) + t]))
+        if float(n @ (q1 - q0)) < 0:
+            n = -n
+        s = np.arange(cfg.end_margin, length - cfg.end_margin + 1e-9, cfg.sample_step)
+        if len(s) == 0:
+            continue
+        # centre the samples on the segment
+        s = s + 0.5 * ((length - cfg.end_margin) - s[-1])
+        p = a + s[:, None] * tdir
+        inside = (
+            (p[:, 0] >= margin)
+            & (p[:, 0] < W - 1 - margin)
+            & (p[:, 1] >= margin)
+            & (p[:, 1] < H - 1 - margin)
+        )
+        p = p[inside]
+        if len(p) == 0:
+            continue
+        n_lines += 1
+        site_p.append(p)
+        site_n.append(np.repeat(n[None], len(p), 0))
+        site_t.append(np.repeat(tdir[None], len(p), 0))
+        site_line.append(np.full(len(p), li))
+    if not site_p:
+        return _empty(0, n_lines, {})
+    p = np.concatenate(site_p)
+    nrm = np.concatenate(site_n)
+    tan = np.concatenate(site_t)
+    lid = np.concatenate(site_line)
+    N = len(p)
+    ks = np.arange(-R_ - half, R_ + half + 1, dtype=float)  # normal offsets
+    js = np.arange(-half, half + 1, dtype=float)  # tangent offsets
+    # coordinates (N, mask, K)
+    X = (
+        p[:, 0, None, None]
+        + ks[None, None, :] * nrm[:, 0, None, None]
+        + js[None, :, None] * tan[:, 0, None, None]
+    )
+    Y = (
+        p[:, 1, None, None]
+        + ks[None, None, :] * nrm[:, 1, None, None]
+        + js[None, :, None] * tan[:, 1, None, None]
+    )
+    mx = X.reshape(N * len(js), len(ks)).astype(np.float32)
+    my = Y.reshape(N * len(js), len(ks)).astype(np.float32)
+    vals = cv2.remap(grey, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    prof = vals.reshape(N, len(js), len(ks)).sum(axis=1)  # (N, K) summed along the edge
+    # oriented mask response at k in [-R, R]: sum_{i=1..half} prof(k+i) - prof(k-i)
+    c = half
+    resp = np.zeros((N, 2 * R_ + 1))
+    for i in range(1, half + 1):
+        resp += prof[:, c + i : c + i + 2 * R_ + 1] - prof[:, c - i : c - i + 2 * R_ + 1]
+    resp *= 100.0
+    pol = np.array([lines[i].polarity for i in lid], dtype=float)
+    sgn = resp * pol[:, None]
+    # local maxima above threshold
+    padded = np.pad(sgn, ((0, 0), (1, 1)), constant_values=-np.inf)
+    peak = (sgn >= padded[:, :-2]) & (sgn >= padded[:, 2:]) & (sgn > cfg.likelihood_threshold)
+    expected_contrast = expected_contrast or {}
+    keys = [line_key(line) for line in lines]
+    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
+    E = E_line[lid]
+    tol = peak & ~np.isnan(E)[:, None]
+    with np.errstate(invalid="ignore"):
+        tol &= (sgn >= (1 - cfg.mu1) * E[:, None]) & (sgn <= (1 + cfg.mu2) * E[:, None])
+    unknown = np.isnan(E)
+    use_tol = ~unknown
+    valid = np.where(unknown[:, None], peak, tol)
+    # per line: fall back to the polarity test alone if the tolerance kills the line
+    nl = len(lines)
+    cnt = np.maximum(np.bincount(lid, minlength=nl), 1)
+    frac_tol = np.bincount(lid, valid.any(axis=1), minlength=nl) / cnt
+    frac_peak = np.bincount(lid, peak.any(axis=1), minlength=nl) / cnt
+    has_tol = np.bincount(lid, use_tol, minlength=nl) > 0
+    relearn = (
+        has_tol & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
+    )
+    valid = np.where(relearn[lid][:, None], peak, valid)
+    score = np.where(valid, sgn, -np.inf)
+    best = np.argmax(score, axis=1)
+    found = np.isfinite(score[np.arange(N), best])
+    # sub-pixel refinement: parabola through the neighbours
+    kk = np.clip(best, 1, 2 * R_ - 1)
+    y0 = sgn[np.arange(N), kk - 1]
+    y1 = sgn[np.arange(N), kk]
+    y2 = sgn[np.arange(N), kk + 1]
+    den = y0 - 2 * y1 + y2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
+    delta = np.where(best == kk, np.clip(delta, -0.5, 0.5), 0.0)
+    off = best - R_ + delta
+    meas = p + off[:, None] * nrm
+    # good-moving test per line
+    frac_found = np.bincount(lid, found, minlength=nl) / cnt
+    keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
+    chosen = sgn[np.arange(N), best]
+    line_contrast: dict = {}
+    for li in np.unique(lid[keep]):
+        line_contrast[keys[li]] = float(np.median(chosen[keep & (lid == li)]))
+    if not keep.any():
+        return _empty(N, n_lines, line_contrast)
+    idx = np.nonzero(keep)[0]
+    P0 = np.array([lines[i].p0 for i in lid[idx]])
+    P1 = np.array([lines[i].p1 for i in lid[idx]])
+    return EdgeSites(
+        points=meas[idx],
+        P0=P0,
+        P1=P1,
+        line=lid[idx],
+        contrast=sgn[idx, best[idx]],
+        n_expected=N,
+        n_lines=n_lines,
+        line_contrast=line_contrast,
+    )
