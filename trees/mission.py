@@ -32,7 +32,7 @@ built and drawn without a robot (``pepper-task tree``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import MISSING, dataclass, fields
 
 import py_trees
 from py_trees.common import ParallelPolicy
@@ -54,6 +54,7 @@ from behaviours.follow_person import FollowPerson
 from behaviours.markers_visible import MarkersVisible
 from behaviours.monitor_grasp import MonitorGrasp
 from behaviours.play_motion import PlayMotion
+from behaviours.reach_open_loop import OpenLoopPlanner, ReachOpenLoop
 from behaviours.search import Search
 from behaviours.servo_base import ServoBase
 from behaviours.servo_hand import ServoHand
@@ -100,6 +101,9 @@ class MissionModules:
     hand_into_view: Motion  # markers lost: move the hand back towards the camera view
     person_search: Motion  # stage 6: turn until the person is seen
     present: Motion  # stage 6: hold the box out to the person
+    retract: Motion | None = None  # stage 6: bring the empty arm back after the release
+    open_loop_reach: OpenLoopPlanner | None = None  # stage 4 of the open-loop baseline
+    look: Motion | None = None  # before stage 1: hold the head where the servos expect it
 
 
 class UnwiredModuleError(PepperTaskError):
@@ -120,16 +124,23 @@ class _Unwired:
 
 
 def unwired_modules() -> MissionModules:
-    """Placeholders for every module: enough to build and draw the tree, not to tick it."""
-    return MissionModules(**{f.name: _Unwired(f.name) for f in fields(MissionModules)})  # type: ignore[arg-type]
+    """Placeholders for every required module (optional ones stay None): enough to build and
+    draw the tree, not to tick it."""
+    required = [f.name for f in fields(MissionModules) if f.default is MISSING]
+    return MissionModules(**{name: _Unwired(name) for name in required})  # type: ignore[arg-type]
 
 
 def build_mission_tree(
     modules: MissionModules,
     config: TreeConfig | None = None,
     clock: Clock | None = None,
+    open_loop: bool = False,
 ) -> Sequence:
-    """The mission tree (see the module docstring); ``clock`` defaults to ``robot.time``."""
+    """The mission tree (see the module docstring); ``clock`` defaults to ``robot.time``.
+
+    ``open_loop``: stage 4 is the baseline's reach instead of the hand servo (plan once from
+    the box pose with the model's IK, move without visual feedback; ``modules.open_loop_reach``).
+    """
     cfg = config if config is not None else TreeConfig()
     m = modules
     clock = clock if clock is not None else robot_clock(m.robot)
@@ -287,6 +298,24 @@ def build_mission_tree(
         "hand_servo",
     )
 
+    if open_loop:
+        if modules.open_loop_reach is None:
+            raise UnwiredModuleError("open_loop needs modules.open_loop_reach")
+        stage4 = SimTimeout(
+            "4 HandServo",
+            Sequence(
+                "OpenLoopReachSeq",
+                memory=True,
+                children=[
+                    FailureIsRunning("BoxPose? open loop", track_box("Box? open loop")),
+                    ReachOpenLoop("ReachOpenLoop", robot, modules.open_loop_reach),
+                ],
+            ),
+            t.hand_servo,
+            clock,
+            "hand_servo",
+        )
+
     # 5: close, lift while verifying by vision that the box moves with the hand
     stage5 = SimTimeout(
         "5 CloseAndLift",
@@ -348,6 +377,7 @@ def build_mission_tree(
                 follow,
                 PlayMotion("PresentBox", robot, m.present),
                 SetHand("ReleaseBox", robot, 0.0, cfg.hand_settle_time),
+                *([PlayMotion("RetractArm", robot, m.retract)] if m.retract is not None else []),
             ],
         ),
         t.deliver,
@@ -355,7 +385,12 @@ def build_mission_tree(
         "deliver",
     )
 
-    return Sequence("Mission", memory=True, children=[stage1, stage2, stage3, grasp, stage6])
+    first: list[py_trees.behaviour.Behaviour] = []
+    if m.look is not None:
+        first = [PlayMotion("HeadPosture", robot, m.look)]
+    return Sequence(
+        "Mission", memory=True, children=[*first, stage1, stage2, stage3, grasp, stage6]
+    )
 
 
 def leaves(root: py_trees.behaviour.Behaviour) -> list[py_trees.behaviour.Behaviour]:

@@ -1,0 +1,87 @@
+"""Plots of a mission run (thesis figures 7.8-7.17): task errors and velocities per stage.
+
+Matplotlib with the Agg backend (headless). One figure per servo stage that ran: the
+translation error ``|t|`` [mm] and rotation error ``theta`` [deg] of the task over sim time,
+the measured arm joint velocities [rad/s] and the measured base twist [m/s, rad/s].
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw")
+# stage label -> (series prefix of its task error, title)
+SERVO_STAGES = {
+    "base_servo": ("base", "Stage 2: base PBVS"),
+    "hand_servo": ("hand", "Stage 4: hand PBVS"),
+    "deliver": ("follow", "Stage 6: follow the person"),
+}
+
+
+def write_plots(out: Path, recorder: Any, stage_nodes: Any) -> list[str]:
+    """Write ``plot_<stage>.png`` for each servo stage that ran and ``plot_mission.png``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(recorder.series["t"])
+    if t.size == 0:
+        return []
+    stage = np.asarray(recorder.series_stage)
+    qdot = np.asarray(recorder.qdot)
+    vbase = np.asarray(recorder.vbase)
+    names = list(recorder.robot.joint_names())
+    arm_idx = [names.index(j) for j in ARM if j in names]
+    written = []
+    for label, (prefix, title) in SERVO_STAGES.items():
+        sel = stage == label
+        if not np.any(sel):
+            continue
+        fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+        ts = t[sel]
+        et = np.asarray(recorder.series[f"{prefix}_t"])[sel] * 1000.0
+        er = np.degrees(np.asarray(recorder.series[f"{prefix}_r"])[sel])
+        ax[0].plot(ts, et, label="|t| [mm]")
+        ax0b = ax[0].twinx()
+        ax0b.plot(ts, er, color="tab:red", label="theta [deg]")
+        ax[0].set_ylabel("|t| [mm]")
+        ax0b.set_ylabel("theta [deg]", color="tab:red")
+        ax[0].set_title(f"{title}: task error")
+        for i in arm_idx:
+            ax[1].plot(ts, qdot[sel, i], label=names[i])
+        ax[1].set_ylabel("joint velocity [rad/s]")
+        ax[1].legend(fontsize=7, loc="upper right")
+        for i, lab in enumerate(("vx [m/s]", "vy [m/s]", "wz [rad/s]")):
+            ax[2].plot(ts, vbase[sel, i], label=lab)
+        ax[2].set_ylabel("base twist")
+        ax[2].set_xlabel("simulation time [s]")
+        ax[2].legend(fontsize=7, loc="upper right")
+        fig.tight_layout()
+        path = out / f"plot_{label}.png"
+        fig.savefig(path, dpi=80)
+        plt.close(fig)
+        written.append(path.name)
+    fig, ax = plt.subplots(figsize=(8, 3))
+    labels = [s for s, _ in stage_nodes]
+    idx = np.array([labels.index(s) if s in labels else -1 for s in stage])
+    ax.step(t, idx, where="post")
+    ax.set_yticks(range(len(labels)), labels)
+    ax.set_xlabel("simulation time [s]")
+    ax.set_title("mission stages")
+    fig.tight_layout()
+    fig.savefig(out / "plot_mission.png", dpi=80)
+    plt.close(fig)
+    written.append("plot_mission.png")
+    return written
+
+
+def finite_or_nan(values: list[float]) -> np.ndarray:
+    """Array with non-finite entries as NaN (matplotlib leaves gaps)."""
+    a = np.asarray(values, dtype=float)
+    a[~np.isfinite(a)] = math.nan
+    return a

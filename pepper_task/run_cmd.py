@@ -1,0 +1,442 @@
+"""``pepper-task run``: the whole fetch-and-deliver mission, headless, with a report.
+
+Builds the seeded world, the robot, the controller's (miscalibrated) model, the trackers
+and laws (:mod:`pepper_task.modules`), the mission tree (:mod:`trees.mission`), and ticks
+it at the configured rate on simulation time. Live progress (stage, status, task error)
+goes to the terminal; into ``--out`` go ``report.json``, the tree (``tree.dot/svg/png/txt``),
+``ticks.jsonl`` (every node's status and feedback per tick), plots of the task errors and
+velocities per stage, and ``camera.gif`` (the bottom camera with the tracked box, markers
+and frames drawn). Exit 0 when the box was delivered, 1 when the mission failed (the report
+is still written and the robot stopped), 2 on bad input (one line).
+
+The simulator's truth is used ONLY for evaluation in the report (final hand error against
+the truth, box height, handover), and for the clearly labelled test mode
+``--perception truth``; never in the control loop of the default run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import py_trees
+from py_trees.common import Status
+
+from pepper_task.config import load_config
+from pepper_task.errors import ConfigError, PepperTaskError
+
+HELP = "run the whole fetch-and-deliver mission headless and write a report"
+
+STAGE_NODES: tuple[tuple[str, str], ...] = (
+    ("init_tracker", "1 InitTracker"),
+    ("base_servo", "2 BaseServo"),
+    ("raise_arm", "3 RaiseArm"),
+    ("hand_servo", "4 HandServo"),
+    ("close_and_lift", "5 CloseAndLift"),
+    ("deliver", "6 Deliver"),
+)
+# which recovery labels count as retries of which stage
+STAGE_RETRIES = {
+    "base_servo": ("base_servo",),
+    "hand_servo": ("hand_servo", "grasp"),
+    "deliver": ("follow",),
+}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``pepper-task run``."""
+    parser.add_argument("--config", type=Path, default=None, help="TOML configuration file")
+    parser.add_argument("--seed", type=int, default=None, help="episode seed (default: config)")
+    parser.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
+    parser.add_argument(
+        "--method",
+        choices=("pbvs6", "pbvs5", "openloop"),
+        default="pbvs6",
+        help="hand stage: 6-DOF PBVS (arm + base yaw), 5-DOF PBVS (arm), open-loop IK baseline",
+    )
+    parser.add_argument(
+        "--perception",
+        choices=("real", "truth"),
+        default="real",
+        help="'truth' is a TEST MODE: trackers read the simulator (never the default)",
+    )
+    parser.add_argument("--max-time", type=float, default=None, help="sim-time limit [s]")
+    parser.add_argument("--no-gif", action="store_true", help="do not write camera.gif")
+    parser.add_argument("--quiet", action="store_true", help="no live progress")
+    parser.add_argument("--viewer", action="store_true", help="watch in MuJoCo's viewer")
+    parser.add_argument(
+        "--remove-box-at",
+        type=float,
+        default=None,
+        help="fault injection: take the box off the table at this sim time [s]",
+    )
+
+
+def _stage_of(statuses: dict[str, Status]) -> str:
+    current = "-"
+    for label, node in STAGE_NODES:
+        if statuses.get(node) in (Status.RUNNING, Status.FAILURE):
+            return label
+        if statuses.get(node) == Status.SUCCESS:
+            current = label
+    return current
+
+
+class _Recorder:
+    """Per-tick log, stage bookkeeping, plot series and GIF frames."""
+
+    def __init__(self, out: Path, robot: Any, mission: Any, quiet: bool, gif: bool) -> None:
+        from behaviours import keys
+
+        self.keys = keys
+        self.robot = robot
+        self.mission = mission
+        self.quiet = quiet
+        self.gif = gif
+        self.ticks_file = (out / "ticks.jsonl").open("w", encoding="utf-8")
+        self.bb = py_trees.blackboard.Client(name="run_recorder")
+        for key in keys.ALL_KEYS:
+            self.bb.register_key(key, access=py_trees.common.Access.READ)
+        self.stages: dict[str, dict[str, Any]] = {}
+        self.series: dict[str, list[float]] = {
+            k: [] for k in ("t", "base_t", "base_r", "hand_t", "hand_r", "follow_t", "follow_r")
+        }
+        self.series_stage: list[str] = []
+        self.qdot: list[np.ndarray] = []
+        self.vbase: list[np.ndarray] = []
+        self.frames: list[np.ndarray] = []
+        self._q_prev: np.ndarray | None = None
+        self._odo_prev: np.ndarray | None = None
+        self._t_prev = 0.0
+        self._last_print = -1.0
+        self._last_gif = -1.0
+        self.evaluate: Any = None  # () -> dict of truth figures logged per tick (evaluation)
+
+    def value(self, key: str) -> Any:
+        from behaviours.common import read
+
+        return read(self.bb, key)
+
+    def __call__(self, root: py_trees.behaviour.Behaviour, tick: int) -> None:
+        from trees.report import statuses
+
+        t = self.robot.time
+        st = statuses(root)
+        stage = _stage_of(st)
+        for label, node in STAGE_NODES:
+            s = st.get(node)
+            rec = self.stages.setdefault(label, {"start": None, "end": None, "status": "INVALID"})
+            if s in (Status.RUNNING, Status.SUCCESS, Status.FAILURE) and rec["start"] is None:
+                rec["start"] = t
+            if s in (Status.SUCCESS, Status.FAILURE) and rec["status"] in ("RUNNING", "INVALID"):
+                rec["end"] = t
+                rec["status"] = s.name
+            elif s == Status.RUNNING:
+                rec["status"] = "RUNNING"
+        nodes = {
+            n.name: [n.status.name, n.feedback_message]
+            for n in root.iterate()
+            if n.status != Status.INVALID
+        }
+        k = self.keys
+        vals = {
+            "base_t": self.value(k.BASE_SERVO_T),
+            "base_r": self.value(k.BASE_SERVO_THETA),
+            "hand_t": self.value(k.HAND_SERVO_T),
+            "hand_r": self.value(k.HAND_SERVO_THETA),
+            "follow_t": self.value(k.FOLLOW_T),
+            "follow_r": self.value(k.FOLLOW_THETA),
+        }
+        line = {"tick": tick, "t": round(t, 4), "stage": stage, "nodes": nodes}
+        line.update({a: (None if not math.isfinite(b) else b) for a, b in vals.items()})
+        if self.evaluate is not None:
+            line["eval"] = self.evaluate()
+        self.ticks_file.write(json.dumps(line) + "\n")
+        self.series["t"].append(t)
+        for a, b in vals.items():
+            self.series[a].append(float(b))
+        self.series_stage.append(stage)
+        q = np.asarray(self.robot.joint_positions(), dtype=float)
+        odo = np.asarray(self.robot.base_odometry(), dtype=float)
+        dt = t - self._t_prev
+        if self._q_prev is not None and dt > 0:
+            self.qdot.append((q - self._q_prev) / dt)
+            c, s = math.cos(odo[2]), math.sin(odo[2])
+            dx, dy = odo[:2] - self._odo_prev[:2]  # type: ignore[index]
+            dyaw = (odo[2] - self._odo_prev[2] + math.pi) % (2 * math.pi) - math.pi  # type: ignore[index]
+            self.vbase.append(np.array([c * dx + s * dy, -s * dx + c * dy, dyaw]) / dt)
+        else:
+            self.qdot.append(np.zeros_like(q))
+            self.vbase.append(np.zeros(3))
+        self._q_prev, self._odo_prev, self._t_prev = q, odo, t
+        if not self.quiet and t - self._last_print >= 1.0:
+            self._last_print = t
+            err = ""
+            for name, (a, b) in {
+                "base": ("base_t", "base_r"),
+                "hand": ("hand_t", "hand_r"),
+                "follow": ("follow_t", "follow_r"),
+            }.items():
+                if stage.startswith(name) and math.isfinite(vals[a]):
+                    err = f" |t|={1000 * vals[a]:.1f} mm theta={math.degrees(vals[b]):.2f} deg"
+            leaf = next(
+                (n for n in reversed(list(root.iterate())) if n.status == Status.RUNNING), None
+            )
+            msg = f"{leaf.name}: {leaf.feedback_message}" if leaf is not None else ""
+            print(f"[t={t:6.1f}s] {stage:<14} {root.status.name:<8}{err}  {msg}"[:160], flush=True)
+        if self.gif and t - self._last_gif >= 0.5:
+            self._last_gif = t
+            frame = self.robot.camera_frame("CameraBottom")
+            if frame is not None:
+                from pepper_task.video import annotate
+
+                self.frames.append(
+                    annotate(
+                        frame.image,
+                        frame.intrinsics,
+                        self.mission.box.last,
+                        self.mission.hand.last,
+                        f"t={t:5.1f}s {stage}",
+                    )
+                )
+
+    def close(self) -> None:
+        self.ticks_file.close()
+
+
+def mission_servo_config(servo: Any) -> Any:
+    """The servo configuration of the mission: the tuned gains measured by
+    ``pepper-task bench servo`` in the MuJoCo world where they exist (the thesis's gains
+    need 30 s and more, table 7.1 and section 7.2)."""
+    from dataclasses import replace
+
+    import servo.config as sc
+
+    hand_gain = getattr(sc, "TUNED_HAND_GAIN", None)
+    base_gain = getattr(sc, "TUNED_BASE_GAIN", None)
+    if hand_gain is not None:
+        servo = replace(servo, hand=replace(servo.hand, gain=hand_gain))
+    if base_gain is not None:
+        servo = replace(servo, base=replace(servo.base, gain=base_gain))
+    return servo
+
+
+def _write_tree(root: py_trees.behaviour.Behaviour, out: Path) -> None:
+    import shutil
+    import subprocess
+
+    (out / "tree.txt").write_text(py_trees.display.ascii_tree(root, show_status=False))
+    graph = py_trees.display.dot_tree(root)
+    (out / "tree.dot").write_text(graph.to_string())
+    if shutil.which("dot"):
+        for fmt in ("svg", "png"):
+            subprocess.run(
+                ["dot", f"-T{fmt}", str(out / "tree.dot"), "-o", str(out / f"tree.{fmt}")],
+                check=False,
+                capture_output=True,
+            )
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run one mission; returns the report (also written to ``args.out/report.json``)."""
+    config = load_config(args.config)
+    seed = config.mission.seed if args.seed is None else int(args.seed)
+    if seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    max_time = config.mission.max_time if args.max_time is None else float(args.max_time)
+    if not (max_time > 0 and math.isfinite(max_time)):
+        raise ConfigError(f"--max-time must be > 0, got {max_time}")
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create output directory {out}: {exc.strerror}") from None
+
+    from behaviours.common import reset_blackboard
+    from pepper_task.modules import build_modules
+    from perception.hand_tracker import HandTracker
+    from servo.config import ServoConfig
+    from servo.frames import inv, pose_error
+    from servo.kinematics import CalibrationError, KinematicModel
+    from sim.ground_truth import GroundTruth
+    from sim.handover import PersonHandover
+    from sim.robot import SimRobot
+    from sim.world import World, WorldConfig
+    from trees.mission import build_mission_tree
+    from trees.runner import run_tree
+
+    wall0 = time.perf_counter()
+    world = World(WorldConfig(seed=seed))
+    robot = SimRobot(world)
+    truth = GroundTruth(world)  # evaluation only (and the --perception truth test mode)
+    handover = PersonHandover(world)
+    rng = np.random.default_rng([seed, 11])
+    model = KinematicModel(CalibrationError.sample(rng, 1.0))
+    servo = mission_servo_config(ServoConfig())
+    if args.perception == "truth":
+        from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
+
+        box_tracker: Any = TruthBoxTracker(truth)
+        hand_tracker: Any = TruthHandTracker(truth)
+    else:
+        from perception.box_tracker import BoxTracker
+
+        box_tracker = BoxTracker()
+        hand_tracker = HandTracker(robot.camera_intrinsics("CameraBottom"))
+    mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=args.method)
+    from dataclasses import replace
+
+    modules = replace(
+        mission.modules,
+        retract=mission.retract,
+        open_loop_reach=mission.open_loop,
+        look=mission.look,
+    )
+    reset_blackboard()
+    root = build_mission_tree(modules, config.tree, open_loop=args.method == "openloop")
+    root.setup_with_descendants()
+    _write_tree(root, out)
+    recorder = _Recorder(out, robot, mission, args.quiet, not args.no_gif)
+    evaluation: dict[str, Any] = {}
+    recorder.evaluate = lambda: {
+        "box_z": round(float(truth.wMo[2, 3]), 4),
+        "taken": handover.taken,
+        "person_d": round(float(np.hypot(*truth.bMp[:2, 3])), 3),
+    }
+    oMhd = mission.modules.hand_servo.servo.oMhd  # type: ignore[attr-defined]
+
+    def on_tick(tree: py_trees.behaviour.Behaviour, tick: int) -> None:
+        recorder(tree, tick)
+        if args.remove_box_at is not None and robot.time >= args.remove_box_at:
+            if "box_removed_at" not in evaluation:
+                world.set_box_pose(np.array([5.0, -5.0, 0.05]), 0.0)
+                evaluation["box_removed_at"] = robot.time
+        st = recorder.stages.get("hand_servo", {})
+        if st.get("status") == "RUNNING" or "hand_truth" not in evaluation:
+            cMo, cMh = truth.cMo, truth.cMh
+            t_err, r_err = pose_error(inv(cMo @ oMhd) @ cMh, np.eye(4))
+            evaluation["hand_truth"] = (t_err, r_err)
+
+    viewer = None
+    if args.viewer:
+        try:
+            import mujoco.viewer
+
+            viewer = mujoco.viewer.launch_passive(world.model, world.data)
+            world.add_pre_step(lambda w: viewer.sync() if viewer.is_running() else None)
+        except Exception as exc:
+            print(f"pepper-task: viewer unavailable ({exc}); running headless", file=sys.stderr)
+    failure: str | None = None
+    outcome = None
+    try:
+        outcome = run_tree(root, robot, config.tree.tick_rate_hz, max_time, on_tick)
+        if not outcome.succeeded:
+            failure = outcome.reason or "mission failed"
+    except Exception as exc:
+        robot.stop()
+        failure = f"{type(exc).__name__}: {exc}"
+        (out / "traceback.txt").write_text(traceback.format_exc())
+    finally:
+        robot.stop()
+        recorder.close()
+        if viewer is not None:
+            viewer.close()
+    # --- evaluation against the simulator's truth (report only)
+    box_z = float(truth.wMo[2, 3])
+    delivered = bool(handover.taken and box_z > 0.3)
+    success = bool(outcome is not None and outcome.succeeded and delivered)
+    if outcome is not None and outcome.succeeded and not delivered:
+        failure = "tree succeeded but the person did not get the box"
+    retries = outcome.retries if outcome is not None else {}
+    stages = []
+    k = recorder.keys
+    for label, _node in STAGE_NODES:
+        rec = recorder.stages.get(label, {"start": None, "end": None, "status": "INVALID"})
+        entry: dict[str, Any] = {
+            "name": label,
+            "status": rec["status"] if rec["start"] is not None else "NOT_RUN",
+            "sim_time_s": (
+                None
+                if rec["start"] is None
+                else round((rec["end"] if rec["end"] is not None else robot.time) - rec["start"], 3)
+            ),
+            "retries": int(sum(retries.get(r, 0) for r in STAGE_RETRIES.get(label, ()))),
+        }
+        if label == "base_servo":
+            tn, th = recorder.value(k.BASE_SERVO_T), recorder.value(k.BASE_SERVO_THETA)
+            entry["final_t_mm"] = None if not math.isfinite(tn) else round(1000 * tn, 2)
+            entry["final_r_deg"] = None if not math.isfinite(th) else round(math.degrees(th), 3)
+        if label == "hand_servo":
+            tn, th = recorder.value(k.HAND_SERVO_T), recorder.value(k.HAND_SERVO_THETA)
+            entry["final_t_mm"] = None if not math.isfinite(tn) else round(1000 * tn, 2)
+            entry["final_r_deg"] = None if not math.isfinite(th) else round(math.degrees(th), 3)
+            if "hand_truth" in evaluation:
+                te, re = evaluation["hand_truth"]
+                entry["truth_t_mm"] = round(1000 * te, 2)
+                entry["truth_r_deg"] = round(math.degrees(re), 3)
+        stages.append(entry)
+    report: dict[str, Any] = {
+        "success": success,
+        "seed": seed,
+        "method": args.method,
+        "perception": args.perception,
+        "sim_time_s": round(robot.time, 3),
+        "wall_time_s": round(time.perf_counter() - wall0, 2),
+        "failure_reason": None if success else (failure or "mission failed"),
+        "stages": stages,
+        "retries": retries,
+        "timeouts": outcome.timeouts if outcome is not None else {},
+        "robot_stopped": bool(robot.is_stopped()),
+        "evaluation": {
+            "box_delivered_to_person": delivered,
+            "handover_time_s": handover.taken_at,
+            "box_height_m": round(box_z, 4),
+            "box_height_above_table_m": round(truth.box_height_above_table(), 4),
+            "box_removed_at_s": evaluation.get("box_removed_at"),
+            "calibration": repr(model.calibration),
+        },
+        "ticks": outcome.ticks if outcome is not None else None,
+    }
+    world.close()
+    from pepper_task.plots import write_plots
+
+    try:
+        report["plots"] = write_plots(out, recorder, STAGE_NODES)
+    except Exception as exc:
+        report["plots_error"] = str(exc)
+    if recorder.frames:
+        from pepper_task.video import write_gif
+
+        write_gif(out / "camera.gif", recorder.frames)
+    report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
+    (out / "report.json").write_text(json.dumps(report, indent=2))
+    return report
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run, print a summary, exit 0 delivered / 1 failed."""
+    try:
+        report = run(args)
+    except (ConfigError, PepperTaskError):
+        raise
+    print(
+        f"pepper-task run: {'SUCCESS' if report['success'] else 'FAILURE'} in "
+        f"{report['sim_time_s']:.1f} s sim, {report['wall_time_s']:.1f} s wall"
+        + ("" if report["success"] else f": {report['failure_reason']}")
+    )
+    for s in report["stages"]:
+        extra = ""
+        if s.get("final_t_mm") is not None:
+            extra = f"  final |t| {s['final_t_mm']:.1f} mm, theta {s['final_r_deg']:.2f} deg"
+        print(
+            f"  {s['name']:<15} {s['status']:<8} {s['sim_time_s']} s  retries {s['retries']}{extra}"
+        )
+    print(f"  report: {args.out / 'report.json'}")
+    return 0 if report["success"] else 1

@@ -1,0 +1,102 @@
+"""``pepper-task run``: exit codes, the report's schema, a failing run, an end-to-end run."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pepper_task.cli import main
+
+STAGES = ["init_tracker", "base_servo", "raise_arm", "hand_servo", "close_and_lift", "deliver"]
+
+
+def _check_schema(report: dict) -> None:
+    for key, kind in (
+        ("success", bool),
+        ("seed", int),
+        ("method", str),
+        ("sim_time_s", float),
+        ("wall_time_s", float),
+        ("stages", list),
+    ):
+        assert isinstance(report[key], kind), key
+    assert report["failure_reason"] is None or isinstance(report["failure_reason"], str)
+    assert [s["name"] for s in report["stages"]] == STAGES
+    for s in report["stages"]:
+        assert set(s) >= {"name", "status", "sim_time_s", "retries"}
+        if s["name"] in ("base_servo", "hand_servo"):
+            assert "final_t_mm" in s and "final_r_deg" in s
+
+
+def test_bad_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[tree]\ntick_rate_hz = "fast"\n')
+    assert main(["run", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "tree.tick_rate_hz" in err[0]
+    assert not (tmp_path / "o" / "report.json").exists()
+
+
+def test_unknown_option_exit_2() -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "pepper_task.cli", "run", "--bogus"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 + proc.stderr.count("usage")
+
+
+def test_failed_run_writes_report_and_stops(tmp_path: Path) -> None:
+    """Box taken away at t = 0.2 s: stage 1 cannot find it; exit 1, report, robot stopped."""
+    out = tmp_path / "fail"
+    code = main(
+        [
+            "run",
+            "--perception",
+            "truth",
+            "--out",
+            str(out),
+            "--seed",
+            "3",
+            "--remove-box-at",
+            "0.2",
+            "--max-time",
+            "8",
+            "--no-gif",
+            "--quiet",
+        ]
+    )
+    assert code == 1
+    report = json.loads((out / "report.json").read_text())
+    _check_schema(report)
+    assert report["success"] is False and report["failure_reason"]
+    assert report["robot_stopped"] is True
+    assert report["evaluation"]["box_removed_at_s"] == pytest.approx(0.2, abs=0.051)
+    assert report["sim_time_s"] <= 8.0 + 0.051
+    for name in ("tree.dot", "tree.txt", "ticks.jsonl"):
+        assert (out / name).is_file()
+    ticks = [json.loads(line) for line in (out / "ticks.jsonl").read_text().splitlines()]
+    np.testing.assert_allclose(np.diff([t["t"] for t in ticks]), 0.05, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_end_to_end_truth_mode(tmp_path: Path) -> None:
+    """The whole tree in the truth TEST MODE: every stage succeeds, the servos converge."""
+    out = tmp_path / "e2e"
+    main(["run", "--perception", "truth", "--out", str(out), "--seed", "0", "--quiet"])
+    report = json.loads((out / "report.json").read_text())
+    _check_schema(report)
+    status = {s["name"]: s["status"] for s in report["stages"]}
+    assert status == dict.fromkeys(STAGES, "SUCCESS")
+    hand = report["stages"][3]
+    assert hand["final_t_mm"] < 4.0 and hand["final_r_deg"] < 3.0
+    assert report["wall_time_s"] < 120.0
+    for name in ("tree.svg", "tree.png", "camera.gif", "plot_hand_servo.png"):
+        assert (out / name).is_file()
