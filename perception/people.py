@@ -16,21 +16,44 @@ reports their position relative to the robot. We build the same from one depth i
 4. **Human-likeness.** A cluster is a person when its top (robust maximum height) is within
    ``[min_top_m, max_top_m]`` (1.0-2.1 m above the floor), its footprint's major extent
    (along its principal axis) is within ``[min_width_m, max_width_m]`` (0.25-0.9 m), it has
-   enough points, and it does not touch the left or right image border (a cut-off blob -- a
+   enough points, its footprint's minor extent is between ``min_depth_extent_m`` and
+   ``max_depth_extent_m`` (a body is neither a plane -- a wall end, a screen -- nor a slab),
+   and it does not touch the left or right image border (a cut-off blob -- a
    person half out of view, or a wall running out of the image -- has no trustworthy size or
    centre; ALPeoplePerception likewise reports a person only once fully seen), nor is it seen
    through a gap: when, on most of its image rows, the pixels just beyond *both* its left and its
    right edge are nearer by ``occlusion_gap_m``, it is background showing between nearer things
    (the wall between a person's arm and torso, or between two people).
-5. **Body centre.** The depth camera sees only the front surface of a body. For an elliptic
-   cylinder of semi-axis ``a`` along the viewing ray, sampled uniformly across its width, the
-   mean visible surface point lies ``a * pi / 4`` in front of the axis:
-   ``mean(sqrt(1 - s^2)) = pi / 4`` for ``s`` uniform in [-1, 1]. A typical torso is 0.38 m wide
-   and 0.24 m deep; its half extent along the ray, averaged over the person's orientation,
-   is ``mean_phi sqrt(0.19^2 cos^2 phi + 0.12^2 sin^2 phi) = 0.155 m``, so the centroid of the
-   visible points is pushed back by ``surface_to_centre_m = pi / 4 * 0.155 = 0.12 m`` along the
-   horizontal viewing ray from the camera. The residual error is up to ~4 cm facing the
-   robot and up to ~8 cm side-on (an arm in front of the torso).
+5. **Body centre.** The depth camera sees only the front surface of a body, so the centroid of
+   the visible points lies in front of the body axis by an amount that depends on how the
+   person is turned: about 7 cm facing the robot, about 20 cm side-on (then the near arm is in
+   front of the torso). The body's horizontal section is modelled as an ellipse of semi-axes
+   ``a`` (across the shoulders) and ``c`` (chest depth), seen at an angle ``phi``. In the
+   ground-plane frame of the viewing ray (unit ray ``r`` from the camera to the visible
+   centroid, unit lateral ``l`` to its left), with ``s = (p - centroid) . l`` the lateral
+   coordinate of a visible point:
+
+   * the silhouette's lateral extremes of an ellipse are the ends of a diameter, so their
+     midpoint ``s_mid = (s_lo + s_hi) / 2`` is the centre's lateral coordinate (the centroid
+     alone is pulled towards the arm that is in view);
+   * the projected half-width is ``h = (s_hi - s_lo) / 2 = sqrt(a^2 cos^2 phi + c^2 sin^2 phi)``;
+     the half-chord along the ray through the centre is the conjugate semi-diameter
+     ``rho = a c / h`` (the area ``pi a c`` equals ``pi h rho``);
+   * the front surface over the width is ``rho sqrt(1 - (s/h)^2)`` plus a term odd in ``s``, so
+     for points uniform in ``s`` its mean lies ``(pi / 4) rho`` in front of the centre.
+
+   Hence, measuring ``h`` instead of assuming an orientation::
+
+       p = centroid + s_mid l + delta r,    delta = min((pi / 4) a c / h, (pi / 4) a)
+
+   (the cap is the side-on value, ``h = c``; a narrower view is a partly occluded body).
+   ``a = 0.24 m``, ``c = 0.115 m`` are adult means (bideltoid breadth ~0.48 m, chest depth
+   ~0.23 m; anthropometric tables such as ANSUR II), so ``(pi / 4) a c = 0.0217 m^2``: with
+   the arms hanging beside the torso a frontal view measures ``h ~ 0.30 m`` and gets
+   ``delta ~ 7 cm``; side-on ``h ~ 0.11 m`` gives ``delta ~ 19 cm``. ``s_lo, s_hi`` are the
+   ``extent_percentiles`` of ``s``. On rendered MuJoCo depth (tests/perception/
+   test_people_sim_detection.py) the residual is ~1 cm median, <= 6 cm at any orientation
+   at 1-4 m.
 
 Failures are reported, never raised: an empty, all-NaN or all-zero frame gives
 ``status == "invalid_frame"``/``"empty_frame"`` and a reason; a frame without a person gives
@@ -75,11 +98,13 @@ class PeopleDetectorConfig:
     min_width_m: float = 0.25  # human-sized: major extent of the footprint (issue #6)
     max_width_m: float = 0.9
     max_depth_extent_m: float = 0.9  # minor extent of the footprint (a body is not a slab)
+    min_depth_extent_m: float = 0.04  # ... nor a plane: a screen or wall end has a line footprint
     border_margin_px: int = 2  # a cluster within this many columns of the left/right border is cut
     occlusion_gap_m: float = 0.25  # a neighbour pixel this much nearer is an occluder [m]
     occlusion_px: int = 3  # look this many pixels beyond a cluster's left/right edge [px]
     max_occluded_fraction: float = 0.5  # rows whose edge is occluded, on both sides: a gap sliver
-    surface_to_centre_m: float = 0.12  # pi/4 * 0.155 m mean half body depth, module docstring
+    body_half_width_m: float = 0.24  # a: half bideltoid breadth of an adult (docstring, 5.)
+    body_half_depth_m: float = 0.115  # c: half chest depth of an adult (docstring, 5.)
     robot_exclusion_m: float = 0.45  # ignore points within this radius of the base (own arms, box)
     top_percentile: float = 98.0  # robust "maximum" height of a cluster [%]
     extent_percentiles: tuple[float, float] = (1.0, 99.0)  # robust footprint extent [%]
@@ -104,7 +129,9 @@ class PeopleDetectorConfig:
             raise ConfigError(
                 "people detector: cell_m > 0, pixel_stride >= 1, min_points >= 1, merge_cells >= 0"
             )
-        if self.surface_to_centre_m < 0.0 or self.robot_exclusion_m < 0.0:
+        if not 0.0 < self.body_half_depth_m <= self.body_half_width_m:
+            raise ConfigError("people detector: need 0 < body_half_depth_m <= body_half_width_m")
+        if self.robot_exclusion_m < 0.0:
             raise ConfigError("people detector: offsets must be >= 0")
         lo, hi = self.extent_percentiles
         if not (0.0 <= lo < hi <= 100.0 and 50.0 < self.top_percentile <= 100.0):
@@ -317,17 +344,26 @@ class PeopleDetector:
         )
 
     def _body_centre(self, xy: np.ndarray, cam_xy: np.ndarray) -> np.ndarray:
-        """Body centre (2,) [m]: the footprint centroid pushed back along the viewing ray.
+        """Body centre (2,) [m] from the visible points ``xy`` (N, 2) (module docstring, 5.).
 
-        ``p = c + surface_to_centre_m * (c - o) / |c - o|`` with ``c`` the centroid of the
-        visible points ``xy`` (N, 2) and ``o`` the camera's ground-plane position.
+        ``p = m + s_mid l + delta r``, ``delta = min(pi a c / (4 h), pi a / 4)``, with ``m`` the
+        centroid of ``xy``, ``r`` the unit ray from the camera's ground-plane position
+        ``cam_xy`` to ``m``, ``l`` its left normal, ``s_lo, s_hi`` the robust lateral extremes
+        of the points along ``l``, ``s_mid`` their midpoint and ``h`` their half distance.
         """
+        cfg = self.config
         centroid = xy.mean(axis=0)
         ray = centroid - cam_xy
         norm = float(np.linalg.norm(ray))
         if norm < 1e-9:
             return centroid
-        return centroid + self.config.surface_to_centre_m * ray / norm
+        r = ray / norm
+        left = np.array([-r[1], r[0]])
+        s_lo, s_hi = np.percentile((xy - centroid) @ left, cfg.extent_percentiles)
+        half_width = max(0.5 * float(s_hi - s_lo), 1e-6)  # h [m]
+        a, c = cfg.body_half_width_m, cfg.body_half_depth_m
+        delta = min(math.pi / 4.0 * a * c / half_width, math.pi / 4.0 * a)  # [m]
+        return centroid + 0.5 * float(s_lo + s_hi) * left + delta * r
 
     def _clusters(self, p_b: np.ndarray, uv: np.ndarray) -> list[_Cluster]:
         """8-connected components of the occupied ground-plane cells."""
@@ -373,6 +409,8 @@ class PeopleDetector:
             return f"width {width:.2f} m outside {cfg.min_width_m}-{cfg.max_width_m} m"
         if minor > cfg.max_depth_extent_m:
             return f"footprint depth {minor:.2f} m > {cfg.max_depth_extent_m} m"
+        if minor < cfg.min_depth_extent_m:
+            return f"flat: footprint depth {minor:.3f} m < {cfg.min_depth_extent_m} m"
         return ""
 
     def _occluded_fractions(self, uv: np.ndarray, depth: np.ndarray) -> tuple[float, float]:

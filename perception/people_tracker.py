@@ -128,12 +128,14 @@ class PeopleTracker:
     def __init__(self, config: PeopleTrackerConfig | None = None) -> None:
         self.config = config or PeopleTrackerConfig()
         self._tracks: dict[int, _Track] = {}
+        self._dropped: dict[int, DroppedTrack] = {}  # confirmed people dropped, by id
         self._next_id = 1
         self._stamp: float | None = None
 
     def reset(self) -> None:
         """Forget everybody (ids keep increasing)."""
         self._tracks.clear()
+        self._dropped.clear()
         self._stamp = None
 
     @property
@@ -196,6 +198,8 @@ class PeopleTracker:
             else:
                 continue
             dropped.append(DroppedTrack(tid, tr.last_seen, reason))
+            if tr.confirmed:
+                self._dropped[tid] = dropped[-1]
             del self._tracks[tid]
 
         for j, z in enumerate(z_odom):
@@ -227,6 +231,10 @@ class PeopleTracker:
         """The person with this id, visible or not, or None once dropped (or never existed)."""
         tr = self._tracks.get(track_id)
         return None if tr is None or not tr.confirmed else self._snap(tr)
+
+    def dropped_track(self, track_id: int) -> DroppedTrack | None:
+        """Why a confirmed person was removed (None while tracked, or if never confirmed)."""
+        return self._dropped.get(track_id)
 
     def select_target(
         self, prefer_id: int | None = None, odomMb: np.ndarray | None = None

@@ -2,8 +2,9 @@
 
 Each trial is one seeded episode (``sim.world.World``) with a walking person. The robot
 searches by turning in place until the tracker has a person, then runs the follow servo on the
-tracked person (depth camera -> :class:`perception.people.PeopleDetector` ->
-:class:`perception.people_tracker.PeopleTracker` -> :class:`servo.follow.FollowServo`).
+tracked person (:class:`pepper_task.person_follower.PersonFollower`: depth camera ->
+:class:`perception.people.PeopleDetector` -> :class:`perception.people_tracker.PeopleTracker`
+-> :class:`servo.follow.FollowServo`).
 Measured against the simulator's truth (allowed here, in a benchmark):
 
 - ``detection_rate``: depth frames with the person fully in view at 1-4 m in which a
@@ -16,8 +17,9 @@ Measured against the simulator's truth (allowed here, in a benchmark):
 - ``delivery_success_rate``: ``null`` here: this bench runs no arm and no box, so it cannot tell
   whether a box reached the person; the mission benchmark measures delivery.
 
-The depth camera's mount ``bMc`` is read from the simulator (the head does not move during
-following); a controller takes it from ``servo.kinematics``.
+Trials run in ``--jobs`` worker processes (spawned, one GL context each); the per-trial table
+and the summary are printed. The depth camera's mount ``bMc`` is read from the simulator
+(the head does not move during following); a controller takes it from ``servo.kinematics``.
 """
 
 from __future__ import annotations
@@ -34,7 +36,6 @@ from pepper_task.errors import ConfigError
 HELP = "measure people detection and person following in the simulated world"
 
 SCENARIOS = ("static", "straight", "turning", "stopping")
-SEARCH_WZ = 0.6  # [rad/s] turn in place while nobody is tracked
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,14 +43,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     parser.add_argument("--duration", type=float, default=40.0, help="simulated s per trial")
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
-
-
-def _odom_pose(xyyaw: np.ndarray) -> np.ndarray:
-    c, s = math.cos(xyyaw[2]), math.sin(xyyaw[2])
-    M = np.eye(4)
-    M[:2, :2] = [[c, -s], [s, c]]
-    M[:2, 3] = xyyaw[:2]
-    return M
+    parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
 
 
 def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
@@ -65,9 +59,11 @@ def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
 
 def run_trial(seed: int, scenario: str, duration: float) -> dict:
     """One episode; returns the raw per-trial measurements."""
-    from perception.people import PeopleDetector
-    from perception.people_tracker import PeopleTracker, PersonStillDetector
-    from servo.follow import FollowServo
+    from pepper_task.gl import configure_headless_gl
+
+    configure_headless_gl()  # a spawned worker imports mujoco afresh
+    from pepper_task.person_follower import PersonFollower
+    from perception.people_tracker import PersonStillDetector
     from sim.ground_truth import GroundTruth
     from sim.robot import SimRobot
     from sim.world import World, WorldConfig
@@ -76,47 +72,42 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
     try:
         robot = SimRobot(world)
         truth = GroundTruth(world)
-        detector, tracker, servo = PeopleDetector(), PeopleTracker(), FollowServo()
+        follower = PersonFollower(robot)
+        servo = follower.servo
         still = PersonStillDetector()
-        last_seq, target_id = -1, None
         in_view = hits = 0
         pos_err: list[float] = []
         follow_err: list[float] = []
         distances: list[float] = []
         converged_once = ready = False
+        final_status, final_reason = "searching", ""
+        K = robot.camera_intrinsics("CameraDepth")
+        half_fov = math.atan(min(K.u0, K.width - K.u0) / K.px)  # [rad]
         while robot.time < duration:
-            odomMb = _odom_pose(robot.base_odometry())
-            frame = robot.depth_frame()
-            if frame is not None and frame.seq != last_seq:
-                last_seq = frame.seq
-                bMc = truth.relative("b", "c_depth")
-                K = frame.intrinsics
-                half_fov = math.atan(min(K.u0, K.width - K.u0) / K.px)
-                result = detector.detect_frame(frame, bMc)
-                tracker.update(result.detections, frame.stamp, odomMb)
-                bMp = truth.bMp
+            bMc = truth.relative("b", "c_depth")
+            out = follower.step(bMc)
+            robot.set_base_velocity(*out.base_velocity)
+            final_status, final_reason = out.status, out.reason
+            bMp = truth.bMp
+            if out.detection is not None:
                 if _in_view(bMp, bMc, half_fov):
                     in_view += 1
                     errs = [
-                        float(np.hypot(*(d.position_b[:2] - bMp[:2, 3]))) for d in result.detections
+                        float(np.hypot(*(d.position_b[:2] - bMp[:2, 3])))
+                        for d in out.detection.detections
                     ]
                     if errs and min(errs) < 0.3:
                         hits += 1
                         pos_err.append(min(errs))
-            target = tracker.select_target(target_id, odomMb)
-            if target is None:
-                robot.set_base_velocity(0.0, 0.0, SEARCH_WZ)
-            else:
-                target_id = target.track_id
-                cmd = servo.step(target.position_in_base(odomMb), target.velocity_in_base(odomMb))
-                robot.set_base_velocity(*cmd.base_velocity)
-                bMp = truth.bMp
+            if out.command is not None:
                 d_true = float(np.hypot(bMp[0, 3], bMp[1, 3]))
                 distances.append(d_true)
-                converged_once = converged_once or cmd.converged
+                converged_once = converged_once or out.command.converged
                 if converged_once:
                     follow_err.append(abs(d_true - servo.config.desired_distance_m))
-                is_still = still.update(target.speed, robot.time)
+                target = follower.tracker.track(out.target_id)
+                speed = target.speed if target is not None else math.nan
+                is_still = still.update(speed, robot.time)
                 facing = abs(math.atan2(bMp[1, 3], bMp[0, 3])) < math.radians(10.0)
                 if is_still and facing and abs(d_true - servo.config.desired_distance_m) < 0.3:
                     ready = True
@@ -133,7 +124,13 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
         "follow_err_m": follow_err,
         "min_distance_m": min(distances) if distances else math.nan,
         "handover_ready": ready,
+        "final_status": final_status,
+        "final_reason": final_reason,
     }
+
+
+def _trial_job(job: tuple[int, str, float]) -> dict:
+    return run_trial(*job)
 
 
 def _median(values: list[float]) -> float:
@@ -141,19 +138,28 @@ def _median(values: list[float]) -> float:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.trials < 1 or not args.duration > 0.0:
-        raise ConfigError("--trials must be >= 1 and --duration > 0")
-    trials = []
-    for i in range(args.trials):
-        seed = args.seed + i
-        trial = run_trial(seed, SCENARIOS[i % len(SCENARIOS)], args.duration)
-        trials.append(trial)
+    if args.trials < 1 or not args.duration > 0.0 or args.jobs < 1:
+        raise ConfigError("--trials and --jobs must be >= 1 and --duration > 0")
+    jobs = [
+        (args.seed + i, SCENARIOS[i % len(SCENARIOS)], float(args.duration))
+        for i in range(args.trials)
+    ]
+    if args.jobs == 1 or len(jobs) == 1:
+        trials = [_trial_job(j) for j in jobs]
+    else:
+        import multiprocessing as mp
+
+        with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+            trials = pool.map(_trial_job, jobs)
+    for i, trial in enumerate(trials):
+        seed = trial["seed"]
         print(
             f"trial {i} seed {seed} {trial['scenario']:9s} "
             f"detected {trial['frames_detected']}/{trial['frames_in_view']} "
             f"pos_err_med {_median(trial['position_err_m']):.3f} m "
             f"follow_err_med {_median(trial['follow_err_m']):.3f} m "
-            f"min_d {trial['min_distance_m']:.2f} m handover-ready {trial['handover_ready']}"
+            f"min_d {trial['min_distance_m']:.2f} m handover-ready {trial['handover_ready']} "
+            f"status {trial['final_status']}"
         )
     in_view = sum(t["frames_in_view"] for t in trials)
     mins = [t["min_distance_m"] for t in trials if math.isfinite(t["min_distance_m"])]
