@@ -41,11 +41,9 @@ from perception.roundel_pose import (
     PoseRefinementConfig,
     RoundelMeasurement,
     assign_identities,
-    ellipse_conic,
     localise_roundels,
     pose_hypotheses,
     predict_ellipses,
-    projected_circle_centre,
     refine_pose,
 )
 
@@ -77,6 +75,17 @@ class HandTrackerConfig:
     search_thresholds: int = 15  # thresholds tried per frame in a full search (whole sweep)
     identity_rel_tol: float = 0.35  # layout distance match: relative part
     identity_abs_tol: float = 0.004  # layout distance match: absolute part [m]
+    # tracking: a roundel is accepted only this close to where the predicted pose puts it:
+    # gate = track_gate_extent x its extent + track_gate_px (neighbours are >= 0.67 extents
+    # apart facing within 60 deg: 32 mm spacing x cos 60 deg / 24 mm)
+    track_gate_extent: float = 0.45
+    track_gate_px: float = 2.0  # [px]
+    # local recovery (before a whole-image search): windows this many times larger, and the
+    # first thresholds of the binary-subdivision sweep tried in each
+    recovery_window_scale: float = 2.0
+    recovery_thresholds: int = 7
+    # constant-velocity prediction is used only for motions below these per frame
+    max_predicted_step: tuple[float, float] = (0.05, 0.2)  # ([m], [rad]) per frame
 
     def __post_init__(self) -> None:
         if not 3 <= self.min_markers <= self.layout.n_markers:
@@ -168,6 +177,7 @@ class HandTracker:
         # expected image centre [px] and extent [px] of each roundel in the next frame
         self._expect: list[tuple[np.ndarray, float, float] | None] = [None] * n
         self._cMh: np.ndarray | None = None
+        self._dt = np.zeros(3)  # last frame-to-frame translation t_k - t_{k-1} [m]
 
     @property
     def tracking(self) -> bool:
@@ -196,28 +206,103 @@ class HandTracker:
             return self._lost(why, stamp, {})
         found: dict[int, Roundel] = {}
         if self._cMh is not None:
-            found = self._track(grey)
-            obs = self._fit(found, self._cMh, grey, stamp, mode="track")
+            pred = self._predicted_pose()
+            found = self._track(grey, pred)
+            obs = self._fit(found, pred, grey, stamp, mode="track")
             if obs.ok:
                 return obs
+            recovered = self._recover(grey, pred, found)
+            if recovered:
+                obs = self._fit({**found, **recovered}, pred, grey, stamp, mode="track")
+                if obs.ok:
+                    return obs
         return self._search(grey, stamp, found)
 
     # ------------------------------------------------------------------------------------------
-    def _track(self, grey: np.ndarray) -> dict[int, Roundel]:
+    def _predicted_pose(self) -> np.ndarray:
+        """Constant-velocity prediction of the next ``cMh``: ``t_{k+1} = t_k + (t_k - t_{k-1})``.
+
+        The rotation is kept (``R_{k+1} = R_k``): a frame-to-frame rotation of ~1 deg is below
+        the rotation noise of two single-frame poses, and barely moves the ellipse centres.
+        """
+        assert self._cMh is not None
+        out = self._cMh.copy()
+        out[:3, 3] += self._dt
+        return out
+
+    def _predicted_ellipses(
+        self, cMh: np.ndarray, ids: list[int]
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Predicted outer-ellipse centres (N, 2) [px], extents (N,) [px], depths (N,) [m]."""
+        lay = self.config.layout
+        m, S, z = predict_ellipses(
+            cMh,
+            np.asarray(lay.centres, dtype=float)[ids],
+            np.full(len(ids), 0.5 * lay.outer_diameter),
+            self.intrinsics.K,
+        )
+        extent = 4.0 * np.sqrt(np.maximum(np.linalg.eigvalsh(S)[:, -1], 0.0))  # 2 a [px]
+        return m, extent, z
+
+    def _gate(self, extent: float) -> float:
+        return self.config.track_gate_extent * extent + self.config.track_gate_px
+
+    def _track(self, grey: np.ndarray, pred: np.ndarray) -> dict[int, Roundel]:
+        """Each roundel in a window where the predicted pose puts it, with its own threshold."""
+        n = self.config.layout.n_markers
+        m, ext, z = self._predicted_ellipses(pred, list(range(n)))
         found: dict[int, Roundel] = {}
+        det = self.config.detector
         for i, expect in enumerate(self._expect):
-            if expect is None:
+            if expect is None or z[i] <= 0 or not np.all(np.isfinite(m[i])):
                 continue
+            gate = self._gate(ext[i])
             tau = self._thresholds[i].value
-            r = find_roundel_near(grey, expect[0], expect[1], tau, self.config.detector)
+            r = find_roundel_near(grey, m[i], ext[i], tau, det, max_offset_px=gate)
             for f in (0.7, 0.45):  # merged with a dark surrounding: segment darker
                 if r is not None or expect[2] >= tau:
                     break
                 tau_low = expect[2] + f * (tau - expect[2])
-                r = find_roundel_near(grey, expect[0], expect[1], tau_low, self.config.detector)
-            if r is not None:
+                r = find_roundel_near(grey, m[i], ext[i], tau_low, det, max_offset_px=gate)
+            if r is not None and np.hypot(*(r.centre - m[i])) <= gate:
                 found[i] = r
-        return found
+        return _unique(found)
+
+    def _recover(
+        self, grey: np.ndarray, pred: np.ndarray, found: dict[int, Roundel]
+    ) -> dict[int, Roundel]:
+        """Local recovery: larger windows around the predicted roundels, a threshold sweep.
+
+        For each roundel not found by :meth:`_track` the window grows by
+        ``recovery_window_scale`` and the thresholds tried are its own, then the first
+        ``recovery_thresholds`` of the binary-subdivision sweep (128, 64, 192, ...).
+        """
+        cfg = self.config
+        n = cfg.layout.n_markers
+        missing = [i for i in range(n) if i not in found]
+        if not missing:
+            return {}
+        m, ext, z = self._predicted_ellipses(pred, missing)
+        taus = [subdivision_threshold(k) for k in range(1, cfg.recovery_thresholds + 1)]
+        out: dict[int, Roundel] = {}
+        for k, i in enumerate(missing):
+            if z[k] <= 0 or not np.all(np.isfinite(m[k])):
+                continue
+            gate = cfg.recovery_window_scale * self._gate(ext[k])
+            for tau in [self._thresholds[i].value, *taus]:
+                r = find_roundel_near(
+                    grey,
+                    m[k],
+                    ext[k],
+                    tau,
+                    cfg.detector,
+                    max_offset_px=gate,
+                    window_scale=cfg.recovery_window_scale,
+                )
+                if r is not None and np.hypot(*(r.centre - m[k])) <= gate:
+                    out[i] = r
+                    break
+        return _unique({**found, **out}, keep=set(found)) if out else {}
 
     def _measurements(self, found: dict[int, Roundel]) -> list[RoundelMeasurement]:
         return [RoundelMeasurement(i, r.outer, r.inner) for i, r in sorted(found.items())]
@@ -247,6 +332,8 @@ class HandTracker:
                 found = {**found, **extra}
                 meas = self._measurements(found)
                 fit = refine_pose(fit.cMh, meas, cfg.layout, self.intrinsics, cfg.refinement)
+        if not self._plausible(fit, len(found), mode) and mode == "track":
+            fit, found = self._leave_one_out(found, fit, cMh0)
         if not self._plausible(fit, len(found), mode):
             return self._lost(
                 f"pose fit rejected (reprojection error {fit.reprojection_error_px:.2f} px, "
@@ -256,6 +343,25 @@ class HandTracker:
                 found,
             )
         return self._accept(found, fit, stamp, mode)
+
+    def _leave_one_out(
+        self, found: dict[int, Roundel], fit: PoseFit, cMh0: np.ndarray | None
+    ) -> tuple[PoseFit, dict[int, Roundel]]:
+        """The best plausible fit without one of the roundels (one wrong detection)."""
+        cfg = self.config
+        if len(found) <= cfg.min_markers:
+            return fit, found
+        best = (fit, found)
+        for i in found:
+            sub = {j: r for j, r in found.items() if j != i}
+            f = self._best_fit(self._measurements(sub), cMh0)
+            if f is None or not self._plausible(f, len(sub), "track"):
+                continue
+            if not self._plausible(best[0], len(best[1])) or (
+                f.residual_rms_px < best[0].residual_rms_px
+            ):
+                best = (f, sub)
+        return best
 
     def _best_fit(self, meas: list[RoundelMeasurement], cMh0: np.ndarray | None) -> PoseFit | None:
         """Refine from the previous pose, or from every start hypothesis; keep the best."""
@@ -293,21 +399,17 @@ class HandTracker:
     def _find_predicted(
         self, grey: np.ndarray, cMh: np.ndarray, missing: list[int], found: dict[int, Roundel]
     ) -> dict[int, Roundel]:
-        lay = self.config.layout
-        c = np.asarray(lay.centres, dtype=float)[missing]
-        m, S, z = predict_ellipses(
-            cMh, c, np.full(len(missing), 0.5 * lay.outer_diameter), self.intrinsics.K
-        )
+        m, ext, z = self._predicted_ellipses(cMh, missing)
         tau = float(np.mean([self._thresholds[i].value for i in found]))
         out: dict[int, Roundel] = {}
         for k, i in enumerate(missing):
-            if z[k] <= 0:
+            if z[k] <= 0 or not np.all(np.isfinite(m[k])):
                 continue
-            extent = 4.0 * np.sqrt(max(np.linalg.eigvalsh(S[k]).max(), 0.0))  # 2 a [px]
-            r = find_roundel_near(grey, m[k], extent, tau, self.config.detector)
-            if r is not None and np.hypot(*(r.centre - m[k])) < 0.5 * extent + 2.0:
+            gate = self._gate(ext[k])
+            r = find_roundel_near(grey, m[k], ext[k], tau, self.config.detector, gate)
+            if r is not None and np.hypot(*(r.centre - m[k])) <= gate:
                 out[i] = r
-        return out
+        return _unique({**found, **out}, keep=set(found)) if out else {}
 
     def _search(
         self, grey: np.ndarray, stamp: float, tracked: dict[int, Roundel]
@@ -396,34 +498,36 @@ class HandTracker:
     def _accept(
         self, found: dict[int, Roundel], fit: PoseFit, stamp: float, mode: str
     ) -> HandObservation:
-        lay = self.config.layout
-        n = lay.n_markers
-        normal = fit.cMh[:3, 2]
+        cfg = self.config
+        n = cfg.layout.n_markers
+        # image of each roundel centre: the fitted pose's projection of the layout points
+        X = fit.cMh[:3, :3] @ cfg.layout.points_h().T + fit.cMh[:3, 3:4]  # (3, N) [m]
+        uv = (self.intrinsics.K @ X)[:2] / X[2]
         centres = np.full((n, 2), np.nan)
-        for i, r in found.items():
-            centres[i] = projected_circle_centre(
-                ellipse_conic(r.outer.centre, r.outer.cov), self.intrinsics.K, normal
-            )
-        missing = [i for i in range(n) if i not in found]
-        if missing:  # keep a predicted window so that they can come back
-            m, S, z = predict_ellipses(
-                fit.cMh,
-                np.asarray(lay.centres, dtype=float)[missing],
-                np.full(len(missing), 0.5 * lay.outer_diameter),
-                self.intrinsics.K,
-            )
+        ids = sorted(found)
+        centres[ids] = uv.T[ids]
+        m, ext, z = self._predicted_ellipses(fit.cMh, list(range(n)))
         for i in range(n):
             if i in found:
+                lowered = found[i].threshold < self._thresholds[i].value - 1.0
                 self._thresholds[i].hit(found[i])
+                if lowered:  # found only below eq. 4.1's threshold: start there next time
+                    self._thresholds[i].value = found[i].threshold
                 self._expect[i] = (found[i].centre, found[i].extent_px, found[i].mean_outer)
             else:
                 self._thresholds[i].miss()
-                k = missing.index(i)
-                ext = 4.0 * float(np.sqrt(max(np.linalg.eigvalsh(S[k]).max(), 0.0)))
                 last = self._expect[i]
                 dark = last[2] if last is not None else 0.0
-                ok = z[k] > 0 and np.all(np.isfinite(m[k]))
-                self._expect[i] = (m[k], ext, dark) if ok else None
+                ok = z[i] > 0 and np.all(np.isfinite(m[i]))
+                self._expect[i] = (m[i], float(ext[i]), dark) if ok else None
+        self._dt = np.zeros(3)
+        if self._cMh is not None and mode == "track":
+            dR = self._cMh[:3, :3].T @ fit.cMh[:3, :3]
+            dt = fit.cMh[:3, 3] - self._cMh[:3, 3]
+            max_t, max_r = cfg.max_predicted_step
+            cos_angle = 0.5 * (np.trace(dR) - 1.0)  # cosine of the rotation angle
+            if np.linalg.norm(dt) <= max_t and cos_angle >= np.cos(max_r):
+                self._dt = dt
         self._cMh = fit.cMh
         return HandObservation(
             status=TRACKING,
@@ -454,6 +558,19 @@ class HandTracker:
             stamp=float(stamp),
             mode="",
         )
+
+
+def _unique(found: dict[int, Roundel], keep: set[int] | None = None) -> dict[int, Roundel]:
+    """Drop roundels claimed by two markers (same image position): both, or the one not kept."""
+    keep = keep or set()
+    ids = sorted(found)
+    bad: set[int] = set()
+    for a_i, a in enumerate(ids):
+        for b in ids[a_i + 1 :]:
+            ra, rb = found[a], found[b]
+            if np.hypot(*(ra.centre - rb.centre)) < 0.25 * max(ra.extent_px, rb.extent_px):
+                bad.update({a, b} - keep if {a, b} & keep else {a, b})
+    return {i: r for i, r in found.items() if i not in bad}
 
 
 def threshold_sweep(n: int) -> list[float]:

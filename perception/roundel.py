@@ -198,7 +198,8 @@ def _examine(
     inner = _moments(centre.view(np.uint8), ox + x, oy + y)
     if outer is None or inner is None:
         return None
-    det = float(np.linalg.det(outer.cov))
+    S = outer.cov
+    det = float(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0])
     if det <= 0 or abs(4.0 * np.pi * np.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
         return None
     g = grey[y : y + h, x : x + w]
@@ -206,8 +207,8 @@ def _examine(
         outer=outer,
         inner=inner,
         bbox=(ox + x, oy + y, ox + x + w, oy + y + h),
-        mean_outer=float(g[ring].mean()),
-        mean_inner=float(g[centre].mean()),
+        mean_outer=cv2.mean(g, ring.view(np.uint8))[0],
+        mean_inner=cv2.mean(g, centre.view(np.uint8))[0],
         threshold=float(threshold),
     )
 
@@ -232,19 +233,25 @@ def find_roundel_near(
     extent_px: float,
     threshold: float,
     cfg: RoundelDetectorConfig | None = None,
+    max_offset_px: float = float("inf"),
+    window_scale: float = 1.0,
 ) -> Roundel | None:
     """Track one roundel in a window around its expected centre (previous or predicted).
 
-    The window is ``extent (1 + 2 roi_margin) + 2 roi_pad`` pixels wide; dark segments are
-    examined nearest first. A roundel touching the image border is rejected (truncated), one
-    touching the window border is looked for again in a window twice as large.
+    The window is ``window_scale (extent (1 + 2 roi_margin) + 2 roi_pad)`` pixels wide; dark
+    segments are examined nearest first, and only those whose bounding-box centre is within
+    ``max_offset_px`` of the expected centre (so that a neighbouring roundel is not taken for
+    this one). A roundel touching the image border is rejected (truncated), one touching the
+    window border is looked for again in a window twice as large.
     """
     cfg = cfg or RoundelDetectorConfig()
     H, W = grey.shape
     cu, cv = float(centre_px[0]), float(centre_px[1])
     if not (np.isfinite(cu) and np.isfinite(cv) and np.isfinite(extent_px)):
         return None
-    half = 0.5 * max(extent_px, 4.0) * (1.0 + 2.0 * cfg.roi_margin) + cfg.roi_pad_px
+    half = window_scale * (
+        0.5 * max(extent_px, 4.0) * (1.0 + 2.0 * cfg.roi_margin) + cfg.roi_pad_px
+    )
     for _ in range(2):
         x0, y0 = max(int(cu - half), 0), max(int(cv - half), 0)
         x1, y1 = min(int(cu + half) + 2, W), min(int(cv + half) + 2, H)
@@ -256,9 +263,12 @@ def find_roundel_near(
             return None
         st = stats[1:]
         bc = st[:, :2] + 0.5 * st[:, 2:4] + (x0, y0)
-        order = np.argsort(np.hypot(bc[:, 0] - cu, bc[:, 1] - cv))
+        offset = np.hypot(bc[:, 0] - cu, bc[:, 1] - cv)
+        order = np.argsort(offset)
         grow = False
         for j in order[:4]:
+            if offset[j] > max_offset_px:
+                break
             s = st[j]
             if s[4] < cfg.min_outer_area_px:
                 continue

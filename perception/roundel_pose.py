@@ -121,6 +121,9 @@ class PoseRefinementConfig:
     w_inner_shape: float = 0.25
     max_iterations: int = 12
     step_tol: float = 1e-6  # stop when |delta| [m, rad] falls below this
+    # stop after an accepted step smaller than this [m, rad]: Gauss-Newton converges
+    # quadratically: after a 0.5 mm / 0.03 deg step what remains is ~100 times smaller
+    converged_step: float = 5e-4
     lm_lambda0: float = 1e-3
     fd_step: float = 1e-6  # finite-difference step of the Jacobian [m, rad]
 
@@ -514,7 +517,10 @@ def refine_pose(
             rc = prob.residuals(_perturbed(cand, cfg.fd_step))
             c_new = float(rc[0] @ rc[0])
             if c_new <= cost:
-                done = cost - c_new <= 1e-6 * cost + 1e-14
+                done = (
+                    cost - c_new <= 1e-6 * cost + 1e-14
+                    or np.linalg.norm(delta) < cfg.converged_step
+                )
                 cMh, r0, cost = cand, rc, c_new
                 lam = max(lam * 0.3, 1e-9)
                 break

@@ -231,6 +231,59 @@ THESIS_CDMO: tuple[float, ...] = (
 )  # fmt: skip
 
 
+#: OUR desired box pose in the bottom camera for the base servo (stage 2), row-major 4x4.
+#: Derived from the simulated top grasp (sim/scripted.py's ``top_grasp_pose`` and its
+#: damped least-squares IK over base + arm, nominal world), seeded with the shoulder rolled
+#: out (-0.3 rad) so the grasp posture ``GRASP_ARM_POSTURE`` keeps every arm joint >= 0.35 rad
+#: from its limits (``grasp_configuration``'s default seed lands 0.07 rad from the
+#: RShoulderRoll limit, where a base residual of 1 cm makes the grasp unreachable): box centre
+#: at (0.283, -0.231) m in ``base_footprint``, box yaw -1.5 deg. This is ``cMo`` there with
+#: the head at :data:`DEFAULT_HEAD_POSTURE`: the box centre images at pixel (187, 151) and
+#: the hand plate at the grasp at (195, 114).
+SIM_CDMO: tuple[float, ...] = (
+    -0.465202, -0.885205, 0.0, 0.048832,
+    -0.568999, 0.299026, -0.766044, 0.037981,
+    0.678106, -0.356365, -0.642788, 0.423896,
+    0.0, 0.0, 0.0, 1.0,
+)  # fmt: skip
+
+#: Desired pose of the hand roundel plate in the box frame for the top grasp, row-major 4x4:
+#: ``oMhd = oMg gMh`` with ``oMg`` the scripted top grasp (palm on the top face, hand along
+#: the box x axis, gripper 2.7 cm above the box centre; sim/scripted.py) and ``gMh`` the plate
+#: on the back of the hand (1 cm behind and 5.1 cm above ``r_gripper``; sim/assets/pepper.xml).
+#: The scripted grasp closes the hand at this pose.
+SIM_OMHD: tuple[float, ...] = (
+    1.0, 0.0, 0.0, -0.010,
+    0.0, 1.0, 0.0, 0.0,
+    0.0, 0.0, 1.0, 0.078,
+    0.0, 0.0, 0.0, 1.0,
+)  # fmt: skip
+
+#: Head held during the base and hand servo (HeadYaw turned 0.5 rad to the right, where the
+#: box and the grasping hand are): with it both stay well inside the 320x240 image at the
+#: grasp (thesis figure 7.2 keeps the head still while servoing).
+DEFAULT_HEAD_POSTURE: tuple[tuple[str, float], ...] = (("HeadYaw", -0.5), ("HeadPitch", 0.0))
+
+#: Arm angles of the top grasp at the ``SIM_CDMO`` base placement (sim/scripted.py IK) [rad].
+GRASP_ARM_POSTURE: tuple[tuple[str, float], ...] = (
+    ("RShoulderPitch", 0.7485),
+    ("RShoulderRoll", -0.3604),
+    ("RElbowYaw", 1.1635),
+    ("RElbowRoll", 0.6614),
+    ("RWristYaw", -0.9926),
+)
+
+
+#: Our hand gain (lambda_0, lambda_inf, lambda'_0) [1/s]: the gain FALLS from 1.2 near the goal
+#: to 0.5 far from it (``x = ||J# e||_inf`` [rad]), so the large initial error does not
+#: saturate the joints while the last millimetres decay at 1.2/s; measured by
+#: ``pepper-task bench servo`` in the MuJoCo world (the thesis gains need 30+ s, table 7.1).
+TUNED_HAND_GAIN = AdaptiveGainConfig(1.2, 0.5, 3.0)
+#: Our base gain [1/s] (``pepper-task bench servo``); the thesis's (0.02, 0.03, 3) of
+#: section 7.2 takes ~150 s from 0.5 m.
+TUNED_BASE_GAIN = AdaptiveGainConfig(1.0, 0.5, 3.0)
+
+
 def _pose_from_flat(values: tuple[float, ...], name: str) -> np.ndarray:
     M = np.asarray(values, dtype=float)
     _require(M.shape == (16,) and np.all(np.isfinite(M)), f"{name} must be 16 finite numbers")
@@ -258,7 +311,9 @@ class BaseServoConfig:
     continuity: bool = True
     mu: float = 4.0  # [1/s]
     damping: DampingConfig = field(default_factory=DampingConfig)
-    cdMo: tuple[float, ...] = THESIS_CDMO  # row-major 4x4, appendix A.2.3
+    # row-major 4x4: our robot/box (SIM_CDMO, from the simulated top grasp); the thesis's
+    # own robot/box value of appendix A.2.3 is THESIS_CDMO
+    cdMo: tuple[float, ...] = SIM_CDMO
 
     def __post_init__(self) -> None:
         _require(
@@ -296,15 +351,17 @@ class StopConfig:
         _require(self.hold_ticks >= 1, f"hold_ticks must be >= 1, got {self.hold_ticks}")
 
 
-#: A posture that brings the right hand in front of the torso, into the bottom camera's
-#: view (thesis figure 7.2, step 3). Found by a search on servo.kinematics' model (head at
-#: zero): hand markers at pixel (188, 159), 0.30 m from the camera, their z axis facing it.
+#: The raise posture (thesis figure 7.2, step 3) for OUR top grasp: with the base at
+#: ``SIM_CDMO`` (nominal world) it puts the hand plate 0.4 cm behind, 2.8 cm beside and 5.4 cm
+#: above its grasp pose ``SIM_OMHD`` (IK towards 3 cm behind / 7 cm above on servo.kinematics'
+#: exact model; the 5-joint arm cannot match position and orientation at once), in view at
+#: pixel (219, 75). From there the hand PBVS comes down onto the box from above.
 DEFAULT_RAISE_POSTURE: tuple[tuple[str, float], ...] = (
-    ("RShoulderPitch", 0.40),
-    ("RShoulderRoll", -0.11),
-    ("RElbowYaw", 0.08),
-    ("RElbowRoll", 0.78),
-    ("RWristYaw", -0.86),
+    ("RShoulderPitch", 0.525),
+    ("RShoulderRoll", -0.638),
+    ("RElbowYaw", 0.677),
+    ("RElbowRoll", 0.767),
+    ("RWristYaw", -0.455),
 )
 
 
@@ -348,6 +405,21 @@ class ServoConfig:
         default_factory=lambda: StopConfig(translation=0.01, rotation=math.radians(2.0))
     )
     arm_raise: ArmRaiseConfig = field(default_factory=ArmRaiseConfig)
+    # desired hand plate pose in the box frame, row-major 4x4 (SIM_OMHD: the top grasp)
+    oMhd: tuple[float, ...] = SIM_OMHD
+    # head joints held during the base and hand servo [rad]
+    head_posture: tuple[tuple[str, float], ...] = DEFAULT_HEAD_POSTURE
+
+    def __post_init__(self) -> None:
+        _pose_from_flat(tuple(self.oMhd), "oMhd")
+        names = [n for n, _ in self.head_posture]
+        _require(len(names) == len(set(names)), f"head_posture has repeated joints: {names}")
+        _require(all(_finite(v) for _, v in self.head_posture), "head angles must be finite")
+
+    @property
+    def oMhd_matrix(self) -> np.ndarray:
+        """(4, 4) desired hand plate pose in the box frame."""
+        return _pose_from_flat(tuple(self.oMhd), "oMhd")
 
     @classmethod
     def from_mapping(cls, data: Mapping[str, Any]) -> ServoConfig:

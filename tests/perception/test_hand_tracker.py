@@ -157,3 +157,40 @@ def test_float_images_in_unit_range_are_accepted() -> None:
     obs = HandTracker(CAM).update(img, CAM)
     assert obs.ok
     assert pose_error(obs.cMh, M)[0] < 0.002
+
+
+def test_local_recovery_after_a_light_drop_without_a_full_search() -> None:
+    """The light drops to a quarter: the window thresholds all fail (white 56 < tau), the
+    local sweep in the predicted windows finds every roundel at tau = 32; no full search."""
+    M = look_at_plate(np.array([0.03, -0.02, 0.4]), 35.0, 1.0, 0.4)
+    tracker = HandTracker(CAM)
+    rng = np.random.default_rng(4)
+    opt = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0)
+    for _ in range(3):
+        assert tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
+    dark = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0, gain=0.25)
+    M2 = make_pose(M[:3, :3] @ exp_rot(np.radians([1.0, 0.0, 1.0])), M[:3, 3] + [0.004, 0, 0])
+    obs = tracker.update(render_plate(M2, CAM, LAYOUT, dark, rng), CAM)
+    assert obs.ok, obs.reason
+    assert obs.mode == "track" and obs.markers_found == 4
+    et, er = pose_error(obs.cMh, M2)
+    assert et < 0.002 and np.degrees(er) < 1.0
+
+
+def test_constant_velocity_prediction_of_the_next_pose() -> None:
+    """After steady motion (5.4 mm per frame) the predicted position misses the next one by
+    less than half of what the last position does (measured: 1.9 mm vs 5.6 mm; the pose noise
+    of two frames enters the velocity); the rotation is the last one (1.08 deg per frame)."""
+    M = look_at_plate(np.array([-0.04, 0.01, 0.35]), 20.0, 0.3, 0.1)
+    v = np.array([0.004, 0.002, -0.003])  # [m/frame]
+    w = np.radians([0.6, -0.4, 0.8])  # [rad/frame]
+    tracker = HandTracker(CAM)
+    rng = np.random.default_rng(2)
+    opt = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0)
+    for _ in range(6):
+        assert tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
+        M = make_pose(M[:3, :3] @ exp_rot(w), M[:3, 3] + v)
+    et, er = pose_error(tracker._predicted_pose(), M)
+    et0, er0 = pose_error(tracker._cMh, M)  # zero-velocity prediction
+    assert et < 0.5 * et0 and et < 0.003  # [m]
+    assert er == pytest.approx(er0, abs=1e-12) and np.degrees(er) < 1.6

@@ -11,6 +11,7 @@ from perception.camera import CameraIntrinsics
 from perception.roundel_pose import (
     EllipseMoments,
     HandMarkerLayout,
+    PoseRefinementConfig,
     RoundelMeasurement,
     assign_identities,
     circle_poses_from_conic,
@@ -132,12 +133,19 @@ def test_refine_pose_converges_from_a_perturbed_start(ids) -> None:
             M[:3, :3] @ exp_rot(np.radians(5.0) * rng.normal(size=3) / np.sqrt(3)),
             M[:3, 3] + rng.normal(scale=0.01, size=3),
         )
-        fit = refine_pose(start, _exact_measurements(M, ids), LAYOUT, CAM)
+        meas = _exact_measurements(M, ids)
+        # run to full convergence (no early stop after a small step): exact data, exact pose
+        fit = refine_pose(start, meas, LAYOUT, CAM, PoseRefinementConfig(converged_step=1e-9))
         et, er = pose_error(fit.cMh, M)
         assert et < 1e-6, et
         assert er < 1e-5, er
         assert fit.reprojection_error_px < 1e-5
         assert fit.iterations <= 12
+        # the default stops after a step below 0.5 mm / 0.03 deg: what remains is tiny
+        quick = refine_pose(start, meas, LAYOUT, CAM)
+        et, er = pose_error(quick.cMh, M)
+        assert et < 1e-5 and er < 1e-4 and quick.reprojection_error_px < 1e-3
+        assert quick.iterations <= fit.iterations
 
 
 def test_refine_pose_error_scales_with_centre_noise() -> None:

@@ -7,7 +7,7 @@ import pytest
 from servo_testmodel import Q_GOAL, StandInPepper, integrate
 
 from servo.base_servo import BaseServo, base_task_jacobian
-from servo.config import AdaptiveGainConfig, BaseServoConfig
+from servo.config import THESIS_CDMO, AdaptiveGainConfig, BaseServoConfig
 from servo.frames import inv
 from servo.model_protocol import BASE_FRAME, CAMERA_FRAME
 from servo.pbvs import camera_pose_error, pose_to_error
@@ -94,7 +94,7 @@ def test_base_task_jacobian_by_finite_differences() -> None:
 
 
 def test_thesis_cdmo_is_forty_centimetres_ahead() -> None:
-    M = BaseServoConfig().cdMo_matrix
+    M = BaseServoConfig(cdMo=THESIS_CDMO).cdMo_matrix
     assert M[2, 3] == pytest.approx(0.40209)
     np.testing.assert_allclose(M[:3, :3] @ M[:3, :3].T, np.eye(3), atol=1e-12)
     assert np.linalg.det(M[:3, :3]) == pytest.approx(1.0, abs=1e-12)
