@@ -22,7 +22,7 @@ moving edges before it trusts it. Nothing here reads the simulator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -59,6 +59,8 @@ class Detection:
     faces: tuple[int, ...]  # faces that supported it
     score: float  # mean texture NCC of the supporting faces, in [-1, 1]
     corner_rms: float  # [px] reprojection RMS of the supporting corners
+    object_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (M, 3) [m] in o
+    image_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (M, 2) [px]
 
 
 def _hue(rgb: tuple[int, int, int]) -> float:
@@ -240,11 +242,21 @@ class BoxDetector:
                     obj.append(self._label[k])
                     img.append(trial[2])
                     nccs.append(trial[3])
-            out.append(((len(faces), float(np.mean(nccs))), cMo, faces, nccs, rms))
+            out.append(
+                (
+                    (len(faces), float(np.mean(nccs))),
+                    cMo,
+                    faces,
+                    nccs,
+                    rms,
+                    np.concatenate(obj),
+                    np.concatenate(img),
+                )
+            )
         out.sort(key=lambda o: o[0], reverse=True)
         return [
-            Detection(cMo, tuple(faces), float(np.mean(nccs)), rms)
-            for _, cMo, faces, nccs, rms in out[:max_candidates]
+            Detection(cMo, tuple(faces), float(np.mean(nccs)), rms, oX, uv)
+            for _, cMo, faces, nccs, rms, oX, uv in out[:max_candidates]
         ]
 
 

@@ -24,7 +24,7 @@ Light changes: the grey image is normalised to a median of 128 grey levels befor
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -71,7 +71,12 @@ class BoxTrackerConfig:
     init_min_hue: float = 0.45  # fraction of face samples of the right colour to accept it
     upright_prior: bool = True  # the box stands on its bottom face, the camera is not upside down
     init_ranges: tuple[int, ...] = (12, 8, 4, 2)  # [px] coarse-to-fine search at initialisation
-    track_ranges: tuple[int, ...] = (6, 2)  # [px] search ranges of the two tracking passes
+    track_ranges: tuple[int, ...] = (6,)  # [px] search range of the tracking pass
+    max_jump_rotation: float = 0.15  # [rad] larger frame-to-frame pose change: re-detect
+    max_jump_translation: float = 0.08  # [m] likewise (the camera moves ~2 cm per frame)
+    track_prior_translation: float = 0.0  # [px^2/m^2] VVS pull towards the previous pose
+    track_prior_rotation: float = 0.0  # [px^2/rad^2] (off: it held wrong locks in tests)
+    corner_weight: float = 0.1  # weight of the detected label corners at initialisation
     max_candidates: int = 4  # detector hypotheses refined per initialisation
     normalise_light: bool = True
     min_sites: int = 16  # quality denominator floor: fewer expected sites cannot score 1
@@ -141,8 +146,11 @@ class BoxTracker:
         ranges: tuple[int, ...],
         use_klt: bool,
         contrast: dict,
+        corners: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> _Fit:
-        """Moving edges + VVS passes from ``cMo``."""
+        """Moving edges + VVS passes from ``cMo``; ``corners`` (object points (M, 3) [m],
+        image points (M, 2) [px]): detected label corners used as point features (at
+        initialisation they fix the yaw of a face seen head-on)."""
         res: VVSResult | None = None
         used: EdgeSites | None = None
         box_px = K.px * float(np.min(self.model.size)) / max(float(cMo[2, 3]), 1e-3)
@@ -155,9 +163,20 @@ class BoxTracker:
             )
             kx = self.klt.X if use_klt and len(self.klt.points) else None
             km = self.klt.points.astype(float) if kx is not None else None
+            if corners is not None and len(corners[0]):
+                kx, km = corners
             if sites.n_found < 6 and kx is None:
                 break
-            res = solve_pose(cMo, K, sites.P0, sites.P1, sites.points, kx, km, self.config.vvs)
+            vcfg = self.config.vvs
+            if use_klt or contrast:
+                vcfg = replace(
+                    vcfg,
+                    prior_translation=self.config.track_prior_translation,
+                    prior_rotation=self.config.track_prior_rotation,
+                )
+            if corners is not None and len(corners[0]):
+                vcfg = replace(vcfg, klt_weight=self.config.corner_weight, min_sigma_klt=2.0)
+            res = solve_pose(cMo, K, sites.P0, sites.P1, sites.points, kx, km, vcfg)
             cMo = res.cMo
             used = sites
             contrast = {**contrast, **sites.line_contrast}
@@ -205,6 +224,17 @@ class BoxTracker:
                 continue
             tried.append(det.cMo)
             fit = self._fit(grey, det.cMo, K, cfg.init_ranges, False, {})
+            if len(det.object_points):
+                fit = self._fit(
+                    grey,
+                    fit.cMo,
+                    K,
+                    cfg.init_ranges[-1:],
+                    False,
+                    {},
+                    (det.object_points, det.image_points),
+                )
+                fit = self._fit(grey, fit.cMo, K, cfg.init_ranges[-1:], False, {})
             moved = np.linalg.norm(fit.cMo[:3, 3] - det.cMo[:3, 3])
             if moved > 0.5 * np.linalg.norm(det.cMo[:3, 3]) or fit.cMo[2, 3] <= 0.05:
                 continue
@@ -263,6 +293,12 @@ class BoxTracker:
             self.cMo = None
             return self._initialise(
                 image, grey, K, stamp, f"tracking quality {fit.quality:.2f} too low"
+            )
+        dt, dr = pose_error(fit.cMo, self.cMo)
+        if dr > cfg.max_jump_rotation or dt > cfg.max_jump_translation:
+            self.cMo = None
+            return self._initialise(
+                image, grey, K, stamp, f"pose jumped {np.degrees(dr):.0f} deg / {dt * 1000:.0f} mm"
             )
         self.cMo = fit.cMo
         self._contrast.update(fit.sites.line_contrast)

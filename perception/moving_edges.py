@@ -76,9 +76,19 @@ class EdgeSites:
         return len(self.points)
 
 
+_KEYS: dict[int, tuple[ModelLine, tuple]] = {}
+
+
 def line_key(line: ModelLine) -> tuple:
-    """Hashable identity of a model line across frames."""
-    return (line.kind, *np.round(np.concatenate([line.p0, line.p1]) * 1e4).astype(int).tolist())
+    """Hashable identity of a model line across frames (cached per line object)."""
+    hit = _KEYS.get(id(line))
+    if hit is not None and hit[0] is line:
+        return hit[1]
+    key = (line.kind, *np.round(np.concatenate([line.p0, line.p1]) * 1e4).astype(int).tolist())
+    if len(_KEYS) > 4096:
+        _KEYS.clear()
+    _KEYS[id(line)] = (line, key)
+    return key
 
 
 def to_grey(image: np.ndarray) -> np.ndarray:
@@ -117,49 +127,53 @@ def track_lines(
     H, W = grey.shape
     margin = R_ + half + 2
     R, t = cMo[:3, :3], cMo[:3, 3]
-    site_p, site_n, site_t, site_line = [], [], [], []
-    n_lines = 0
-    for li, line in enumerate(lines):
-        c0, c1 = R @ line.p0 + t, R @ line.p1 + t
-        if c0[2] < 0.02 or c1[2] < 0.02:
-            continue
-        a, b = K.project(np.stack([c0, c1]))
-        d = b - a
-        length = float(np.hypot(*d))
-        if length < cfg.min_length:
-            continue
-        tdir = d / length
-        n = np.array([-tdir[1], tdir[0]])
-        mid = 0.5 * (line.p0 + line.p1)
-        q0, q1 = K.project(np.stack([R @ mid + t, R @ (mid + 0.002 * line.outward) + t]))
-        if float(n @ (q1 - q0)) < 0:
-            n = -n
-        s = np.arange(cfg.end_margin, length - cfg.end_margin + 1e-9, cfg.sample_step)
-        if len(s) == 0:
-            continue
-        # centre the samples on the segment
-        s = s + 0.5 * ((length - cfg.end_margin) - s[-1])
-        p = a + s[:, None] * tdir
-        inside = (
-            (p[:, 0] >= margin)
-            & (p[:, 0] < W - 1 - margin)
-            & (p[:, 1] >= margin)
-            & (p[:, 1] < H - 1 - margin)
-        )
-        p = p[inside]
-        if len(p) == 0:
-            continue
-        n_lines += 1
-        site_p.append(p)
-        site_n.append(np.repeat(n[None], len(p), 0))
-        site_t.append(np.repeat(tdir[None], len(p), 0))
-        site_line.append(np.full(len(p), li))
-    if not site_p:
-        return _empty(0, n_lines, {})
-    p = np.concatenate(site_p)
-    nrm = np.concatenate(site_n)
-    tan = np.concatenate(site_t)
-    lid = np.concatenate(site_line)
+    nl = len(lines)
+    if nl == 0:
+        return _empty(0, 0, {})
+    # all lines at once: end points, and a point 2 mm outwards of each midpoint
+    P0 = np.array([ln.p0 for ln in lines])  # (L, 3) [m]
+    P1 = np.array([ln.p1 for ln in lines])
+    out = np.array([ln.outward for ln in lines])
+    mid = 0.5 * (P0 + P1)
+    cX = np.concatenate([P0, P1, mid, mid + 0.002 * out]) @ R.T + t  # (4L, 3)
+    z = cX[:, 2]
+    ok_z = np.all(z.reshape(4, nl) >= 0.02, axis=0)
+    zs = np.where(z > 1e-6, z, 1e-6)
+    uv = np.stack([K.px * cX[:, 0] / zs + K.u0, K.py * cX[:, 1] / zs + K.v0], 1).reshape(4, nl, 2)
+    a, b, q0, q1 = uv
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    good = ok_z & (length >= cfg.min_length)
+    tdir = d / np.maximum(length, 1e-9)[:, None]
+    n = np.stack([-tdir[:, 1], tdir[:, 0]], 1)
+    flip = np.einsum("ij,ij->i", n, q1 - q0) < 0
+    n[flip] = -n[flip]
+    # sites every sample_step, centred on the segment, end_margin from both ends
+    n_s = np.where(
+        good, np.floor((length - 2 * cfg.end_margin) / cfg.sample_step + 1e-9).astype(int) + 1, 0
+    )
+    n_s = np.maximum(n_s, 0)
+    if n_s.sum() == 0:
+        return _empty(0, 0, {})
+    lid = np.repeat(np.arange(nl), n_s)
+    first = np.repeat(np.cumsum(n_s) - n_s, n_s)
+    k = np.arange(len(lid)) - first
+    span = (n_s - 1) * cfg.sample_step
+    s0 = 0.5 * (length - span)  # first site, centred
+    sp = s0[lid] + k * cfg.sample_step
+    p = a[lid] + sp[:, None] * tdir[lid]
+    inside = (
+        (p[:, 0] >= margin)
+        & (p[:, 0] < W - 1 - margin)
+        & (p[:, 1] >= margin)
+        & (p[:, 1] < H - 1 - margin)
+    )
+    p, lid = p[inside], lid[inside]
+    if len(p) == 0:
+        return _empty(0, 0, {})
+    n_lines = len(np.unique(lid))
+    nrm = n[lid]
+    tan = tdir[lid]
     N = len(p)
     ks = np.arange(-R_ - half, R_ + half + 1, dtype=float)  # normal offsets
     js = np.arange(-half, half + 1, dtype=float)  # tangent offsets
@@ -184,7 +198,7 @@ def track_lines(
     for i in range(1, half + 1):
         resp += prof[:, c + i : c + i + 2 * R_ + 1] - prof[:, c - i : c - i + 2 * R_ + 1]
     resp *= 100.0
-    pol = np.array([lines[i].polarity for i in lid], dtype=float)
+    pol = np.array([ln.polarity for ln in lines], dtype=float)[lid]
     sgn = resp * pol[:, None]
     # local maxima above threshold
     padded = np.pad(sgn, ((0, 0), (1, 1)), constant_values=-np.inf)
@@ -200,7 +214,6 @@ def track_lines(
     use_tol = ~unknown
     valid = np.where(unknown[:, None], peak, tol)
     # per line: fall back to the polarity test alone if the tolerance kills the line
-    nl = len(lines)
     cnt = np.maximum(np.bincount(lid, minlength=nl), 1)
     frac_tol = np.bincount(lid, valid.any(axis=1), minlength=nl) / cnt
     frac_peak = np.bincount(lid, peak.any(axis=1), minlength=nl) / cnt
@@ -228,17 +241,23 @@ def track_lines(
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
     chosen = sgn[np.arange(N), best]
     line_contrast: dict = {}
-    for li in np.unique(lid[keep]):
-        line_contrast[keys[li]] = float(np.median(chosen[keep & (lid == li)]))
+    if keep.any():
+        # per-line median of the chosen contrasts: sort by (line, value), take the middle
+        kl, kv = lid[keep], chosen[keep]
+        order = np.lexsort((kv, kl))
+        kl, kv = kl[order], kv[order]
+        ids, start, count = np.unique(kl, return_index=True, return_counts=True)
+        lo = start + (count - 1) // 2
+        hi = start + count // 2
+        med = 0.5 * (kv[lo] + kv[hi])
+        line_contrast = {keys[i]: float(v) for i, v in zip(ids, med)}
     if not keep.any():
         return _empty(N, n_lines, line_contrast)
     idx = np.nonzero(keep)[0]
-    P0 = np.array([lines[i].p0 for i in lid[idx]])
-    P1 = np.array([lines[i].p1 for i in lid[idx]])
     return EdgeSites(
         points=meas[idx],
-        P0=P0,
-        P1=P1,
+        P0=P0[lid[idx]],
+        P1=P1[lid[idx]],
         line=lid[idx],
         contrast=sgn[idx, best[idx]],
         n_expected=N,

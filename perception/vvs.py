@@ -25,7 +25,9 @@ M-estimator weights W (Tukey, scale = 1.4826 MAD),
 
     v = -(L^T W L + mu diag(L^T W L))^-1 L^T W r,    cMo <- exp(v)^-1 cMo,
 
-Levenberg-Marquardt damping ``mu`` (0 gives Gauss-Newton).
+Levenberg-Marquardt damping ``mu`` (0 gives Gauss-Newton). An optional prior
+``E_p = sum_k wp_k delta_k^2`` on the accumulated motion ``delta`` from the start pose adds
+``diag(wp)`` to ``L^T W L`` and ``wp delta`` to the gradient (tracking: the previous pose).
 """
 
 from __future__ import annotations
@@ -80,23 +82,26 @@ def apply_twist(cMo: np.ndarray, v: np.ndarray) -> np.ndarray:
 def point_interaction(cX: np.ndarray, K: CameraIntrinsics) -> tuple[np.ndarray, np.ndarray]:
     """Pixels (N, 2) of camera-frame points cX (N, 3) and their (N, 2, 6) interaction
     matrices ``L_u = diag(px, py) L_x`` [px per (m, rad)]."""
-    X, Y, Z = cX[:, 0], cX[:, 1], cX[:, 2]
-    iz = 1.0 / Z
-    x, y = X * iz, Y * iz
-    L = np.zeros((len(cX), 2, 6))
-    L[:, 0, 0] = -iz
-    L[:, 0, 2] = x * iz
-    L[:, 0, 3] = x * y
-    L[:, 0, 4] = -(1.0 + x * x)
-    L[:, 0, 5] = y
-    L[:, 1, 1] = -iz
-    L[:, 1, 2] = y * iz
-    L[:, 1, 3] = 1.0 + y * y
-    L[:, 1, 4] = -x * y
-    L[:, 1, 5] = -x
-    L[:, 0] *= K.px
-    L[:, 1] *= K.py
-    uv = np.stack([K.px * x + K.u0, K.py * y + K.v0], 1)
+    iz = 1.0 / cX[:, 2]
+    x = cX[:, 0] * iz
+    y = cX[:, 1] * iz
+    L = np.empty((len(cX), 2, 6))
+    px, py = K.px, K.py
+    L[:, 0, 0] = -px * iz
+    L[:, 0, 1] = 0.0
+    L[:, 0, 2] = px * x * iz
+    L[:, 0, 3] = px * x * y
+    L[:, 0, 4] = -px * (1.0 + x * x)
+    L[:, 0, 5] = px * y
+    L[:, 1, 0] = 0.0
+    L[:, 1, 1] = -py * iz
+    L[:, 1, 2] = py * y * iz
+    L[:, 1, 3] = py * (1.0 + y * y)
+    L[:, 1, 4] = -py * x * y
+    L[:, 1, 5] = -py * x
+    uv = np.empty((len(cX), 2))
+    uv[:, 0] = px * x + K.u0
+    uv[:, 1] = py * y + K.v0
     return uv, L
 
 
@@ -115,23 +120,29 @@ def edge_residuals(
     ``dl/db = -dl/da = u / l`` and ``dr = df / l - f dl / l^2``.
     """
     R, t = cMo[:3, :3], cMo[:3, 3]
-    a, La = point_interaction(P0 @ R.T + t, K)
-    b, Lb = point_interaction(P1 @ R.T + t, K)
+    n = len(m)
+    uv, L = point_interaction(np.concatenate([P0, P1]) @ R.T + t, K)
+    a, b = uv[:n], uv[n:]
+    La, Lb = L[:n], L[n:]
     u = b - a
-    l = np.linalg.norm(u, axis=1)
-    l = np.maximum(l, 1e-9)
+    l = np.maximum(np.sqrt(u[:, 0] ** 2 + u[:, 1] ** 2), 1e-9)
     d = m - a
-    Ju = np.stack([-u[:, 1], u[:, 0]], 1)  # J u
-    JTd = np.stack([d[:, 1], -d[:, 0]], 1)  # J^T d
-    f = np.einsum("ij,ij->i", d, Ju)
+    # J u = (-u_y, u_x); J^T d = (d_y, -d_x)
+    f = -d[:, 0] * u[:, 1] + d[:, 1] * u[:, 0]
     r = f / l
-    dfa = -Ju - JTd
-    dfb = JTd
-    dla = -u / l[:, None]
-    dlb = u / l[:, None]
-    gra = dfa / l[:, None] - (f / l**2)[:, None] * dla  # dr/da (N, 2)
-    grb = dfb / l[:, None] - (f / l**2)[:, None] * dlb
-    Jr = np.einsum("ni,nij->nj", gra, La) + np.einsum("ni,nij->nj", grb, Lb)
+    il = 1.0 / l
+    c = f * il * il * il  # f / l^3
+    # dr/db = J^T d / l - f u / l^3 ; dr/da = (-J u - J^T d) / l + f u / l^3
+    gb0 = d[:, 1] * il - c * u[:, 0]
+    gb1 = -d[:, 0] * il - c * u[:, 1]
+    ga0 = u[:, 1] * il - gb0
+    ga1 = -u[:, 0] * il - gb1
+    Jr = (
+        ga0[:, None] * La[:, 0]
+        + ga1[:, None] * La[:, 1]
+        + gb0[:, None] * Lb[:, 0]
+        + gb1[:, None] * Lb[:, 1]
+    )
     return r, Jr
 
 
@@ -144,14 +155,24 @@ def point_residuals(
     return (uv - m).reshape(-1), L.reshape(-1, 6)
 
 
+def _median(x: np.ndarray) -> float:
+    """Median of a 1-D array (``np.partition``, no NaN checks)."""
+    n = len(x)
+    h = n // 2
+    if n % 2:
+        return float(np.partition(x, h)[h])
+    part = np.partition(x, (h - 1, h))
+    return 0.5 * float(part[h - 1] + part[h])
+
+
 def tukey_weights(r: np.ndarray, min_sigma: float) -> np.ndarray:
     """Tukey biweight ``w = (1 - (r/c)^2)^2`` for ``|r| < c``, else 0, where
     ``c = 4.6851 sigma`` and ``sigma = max(1.4826 median|r - median r|, min_sigma)``
     (ViSP ``vpRobust``)."""
     if r.size == 0:
         return np.ones(0)
-    med = np.median(r)
-    sigma = max(1.4826 * float(np.median(np.abs(r - med))), min_sigma)
+    med = _median(r)
+    sigma = max(1.4826 * _median(np.abs(r - med)), min_sigma)
     z = (r - med) / (TUKEY_C * sigma)
     w = (1.0 - z * z) ** 2
     w[np.abs(z) >= 1.0] = 0.0
@@ -171,6 +192,8 @@ class VVSConfig:
     klt_weight: float = 1.0  # ViSP hybrid factor (edge factor 1, KLT factor 1)
     max_step_rotation: float = 0.2  # [rad] per iteration
     max_step_translation: float = 0.1  # per iteration, as a fraction of the object's depth
+    prior_translation: float = 0.0  # [px^2 / m^2] pull towards the start pose (0: none)
+    prior_rotation: float = 0.0  # [px^2 / rad^2] pull towards the start pose (0: none)
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1 or self.lambda_gain <= 0 or self.mu < 0:
@@ -212,6 +235,8 @@ def solve_pose(
     rk = np.zeros(2 * nk)
     H = np.eye(6)
     it = 0
+    wp = np.array([cfg.prior_translation] * 3 + [cfg.prior_rotation] * 3)
+    acc = np.zeros(6)  # accumulated twist from the start pose (first order)
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007
         rows, jacs, ws = [], [], []
         if ne:
@@ -235,6 +260,11 @@ def solve_pose(
         JW = J * w[:, None]
         H = JW.T @ J
         g = JW.T @ r
+        if wp.any():
+            # Tikhonov prior E_p = sum wp (delta)^2 on the motion from the start pose: it keeps
+            # weakly observed directions (the yaw of a face seen head-on) where they were
+            H = H + np.diag(wp)
+            g = g + wp * acc
         A = H + cfg.mu * np.diag(np.diag(H)) + 1e-12 * np.eye(6)
         try:
             v = -cfg.lambda_gain * np.linalg.solve(A, g)
@@ -248,6 +278,7 @@ def solve_pose(
             1.0,
         )
         v = v / scale
+        acc = acc + v
         cMo = apply_twist(cMo, v)
         if float(np.linalg.norm(v)) < cfg.stop_twist:
             break

@@ -1,246 +1,259 @@
-"""``pepper-task bench box-tracker``: the box tracker on MuJoCo-rendered sequences.
+"""``pepper-task bench box-tracker``: the box tracker on frames rendered from the MuJoCo world.
 
-A self-contained scene (the textured box on a medium-grey table, a camera with the thesis
-intrinsics, a scalable light, a hand-like occluder) is rendered along a camera path like a
-base servo's: approach from ~0.9 m to 0.45 m, hold with small motions, a hand entering and
-covering part of the box, the light doubling. The tracker sees only the images; the errors
-are measured against the known pose here (benchmarks may read the simulator).
+Everything is rendered by :class:`sim.world.World` from Pepper's ``CameraBottom`` (thesis
+intrinsics, 320x240) while :class:`sim.robot.SimRobot` moves the robot; the errors are
+measured against :class:`sim.ground_truth.GroundTruth` (benchmarks may read the simulator,
+the tracker sees only the images).
 
-Initialisation is measured on seeded random placements (box 0.35-1.0 m, in view): success when
-the mean reprojection error of the 8 box corners is under 2 px and the rotation error under
-10 deg (a pixel criterion: at 1 m one pixel is 3.7 mm laterally and several mm in depth).
+Tracking sequence (:func:`world_sequence`, four phases of ``n_frames / 4`` control periods,
+one frame rendered per period of 0.05 s):
 
-Camera rendering: ``focal``/``sensorsize`` give (px, py) and ``principalpixel`` =
-(W/2 - 0.5 - u0, H/2 - 0.5 - v0) puts the principal point at (u0, v0) with pixel centres at
-integer coordinates (checked to 0.25 px in tests/perception/test_box_texture.py). The camera
-is a mocap body; ``wMc`` is the optical frame, MuJoCo's camera frame is ``wMc diag(1,-1,-1)``.
+* ``approach``: the robot starts ~0.95 m from the box (camera to box centre) and the base is
+  driven towards the table by ``set_base_velocity`` until the camera is 0.45 m from the box;
+  the head keeps the box near the image centre by joint velocity commands (a gaze servo on the
+  true bearing, standing in for the mission's head control);
+* ``hold``: the base servo holds 0.45 m while the base sways (yaw and lateral, a few cm/deg);
+* ``occlusion``: the robot's own right hand is raised between the camera and the box, covers
+  part of the box and is lowered again (IK on the Pinocchio model, joint velocity commands);
+* ``light_change``: ``World.set_light`` ramps the light to twice its level within 5 frames.
+
+Initialisation (:func:`random_placement`): seeded random placements (box anywhere on the
+table with any yaw, camera 0.35-1.0 m from it, light factor 0.6-1.4, the box fully in view)
+reached by teleporting the base and the head. Success when the mean reprojection error of the
+8 box corners is under 2 px and the rotation error under 10 deg (a pixel criterion: at 1 m
+one pixel is 3.7 mm laterally and several mm in depth).
+
+The bench calls ``cv2.setNumThreads(1)`` (one core, as the target "per frame on one core").
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pepper_task.errors import ConfigError
-from perception.box_model import DEFAULT_MODEL, BoxModel
+from perception.box_model import BoxModel
 from perception.camera import CameraIntrinsics
-from servo.frames import make_pose, pose_error
+from servo.frames import pose_error
 
-HELP = "box tracker: init success, speed and pose error on rendered sequences"
-FLIP = np.diag([1.0, -1.0, -1.0])
-TABLE_TOP = 0.72  # [m] height of the table surface
-
-
-def scene_xml(K: CameraIntrinsics, texture: str) -> str:
-    """MJCF of the test scene (the box snippet is what the main scene should use)."""
-    return f"""
-<mujoco model="box_test">
-  <visual>
-    <headlight ambient="0.25 0.25 0.25" diffuse="0.35 0.35 0.35" specular="0 0 0"/>
-    <global offwidth="{K.width}" offheight="{K.height}"/>
-  </visual>
-  <asset>
-    <texture name="box_tex" type="cube" gridsize="3 4" gridlayout=".U..LFRB.D.."
-             file="{texture}"/>
-    <material name="box_mat" texture="box_tex" specular="0.1" shininess="0.1"/>
-    <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.35 0.3 0.25"
-             rgb2="0.25 0.22 0.2" width="64" height="64"/>
-    <material name="floor_mat" texture="floor_tex" texrepeat="8 8"/>
-  </asset>
-  <worldbody>
-    <light name="sun" pos="0.4 -0.6 2.2" dir="-0.2 0.3 -1" directional="true"
-           diffuse="0.55 0.55 0.55" specular="0 0 0"/>
-    <geom name="floor" type="plane" size="4 4 0.1" material="floor_mat"/>
-    <geom name="wall" type="box" pos="2.2 0 1" size="0.05 4 1" rgba="0.75 0.75 0.72 1"/>
-    <geom name="table" type="box" pos="0 0 {TABLE_TOP - 0.02}" size="0.6 0.5 0.02"
-          rgba="0.5 0.5 0.5 1"/>
-    <body name="box" mocap="true" pos="0 0 {TABLE_TOP + 0.05}">
-      <geom name="box" type="box" size="0.0225 0.0225 0.05" material="box_mat"/>
-    </body>
-    <body name="occluder" mocap="true" pos="0 0 -5">
-      <geom type="box" size="0.04 0.012 0.045" rgba="0.85 0.65 0.55 1"/>
-      <geom type="capsule" fromto="0.03 0 0.045 0.03 0 0.09" size="0.009"
-            rgba="0.85 0.65 0.55 1"/>
-      <geom type="capsule" fromto="0.0 0 0.045 0.0 0 0.1" size="0.009" rgba="0.85 0.65 0.55 1"/>
-      <geom type="capsule" fromto="-0.03 0 0.045 -0.03 0 0.095" size="0.009"
-            rgba="0.85 0.65 0.55 1"/>
-    </body>
-    <body name="cam" mocap="true" pos="0 0 1.5">
-      <camera name="cam" resolution="{K.width} {K.height}"
-              sensorsize="{K.width / K.px:.9f} {K.height / K.py:.9f}" focal="1 1"
-              principalpixel="{K.width / 2 - 0.5 - K.u0:.7f} {K.height / 2 - 0.5 - K.v0:.7f}"/>
-    </body>
-  </worldbody>
-</mujoco>"""
-
-
-def look_at(eye: np.ndarray, target: np.ndarray, roll: float = 0.0) -> np.ndarray:
-    """``wMc`` of an optical frame at ``eye`` looking at ``target``, x level, rolled [rad]."""
-    eye, target = np.asarray(eye, float), np.asarray(target, float)
-    z = target - eye
-    z /= np.linalg.norm(z)
-    x = np.cross(z, [0.0, 0.0, 1.0])
-    x /= np.linalg.norm(x)
-    y = np.cross(z, x)
-    R = np.stack([x, y, z], 1)
-    c, s = np.cos(roll), np.sin(roll)
-    R = R @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-    return make_pose(R, eye)
-
-
-def _quat(R: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(9))
-    return q
-
-
-class BoxScene:
-    """Render the box on the table from arbitrary camera poses."""
-
-    def __init__(self, K: CameraIntrinsics | None = None) -> None:
-        from pepper_task.gl import configure_headless_gl
-
-        configure_headless_gl()
-        import mujoco
-
-        self._mj = mujoco
-        self.K = K or CameraIntrinsics()
-        self.box_model = BoxModel.load(DEFAULT_MODEL)
-        self.model = mujoco.MjModel.from_xml_string(
-            scene_xml(self.K, str(self.box_model.texture_path))
-        )
-        self.data = mujoco.MjData(self.model)
-        self.renderer = mujoco.Renderer(self.model, self.K.height, self.K.width)
-        self._light0 = self.model.light_diffuse.copy()
-        self._amb0 = self.model.vis.headlight.ambient.copy()
-        self._dif0 = self.model.vis.headlight.diffuse.copy()
-        self._mocap = {n: self.model.body(n).mocapid[0] for n in ("box", "occluder", "cam")}
-        self.set_box(0.0, 0.0, 0.0)
-
-    def set_box(self, x: float, y: float, yaw: float) -> None:
-        """Box standing on the table at (x, y) [m] with yaw [rad]."""
-        c, s = np.cos(yaw), np.sin(yaw)
-        R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
-        self.wMo = make_pose(R, [x, y, TABLE_TOP + 0.05])
-        i = self._mocap["box"]
-        self.data.mocap_pos[i] = self.wMo[:3, 3]
-        self.data.mocap_quat[i] = _quat(R)
-
-    def set_light(self, scale: float) -> None:
-        """Scale every light (sun and headlight) by ``scale``."""
-        self.model.light_diffuse[:] = self._light0 * scale
-        self.model.vis.headlight.ambient[:] = self._amb0 * scale
-        self.model.vis.headlight.diffuse[:] = self._dif0 * scale
-
-    def set_occluder(self, wMh: np.ndarray | None) -> None:
-        """Place the hand-like occluder (None: out of the way)."""
-        i = self._mocap["occluder"]
-        if wMh is None:
-            self.data.mocap_pos[i] = [0, 0, -5]
-            self.data.mocap_quat[i] = [1, 0, 0, 0]
-        else:
-            self.data.mocap_pos[i] = wMh[:3, 3]
-            self.data.mocap_quat[i] = _quat(wMh[:3, :3])
-
-    def render(self, wMc: np.ndarray) -> np.ndarray:
-        """(H, W, 3) uint8 RGB image seen from optical frame ``wMc``."""
-        i = self._mocap["cam"]
-        self.data.mocap_pos[i] = wMc[:3, 3]
-        self.data.mocap_quat[i] = _quat(wMc[:3, :3] @ FLIP)
-        self._mj.mj_forward(self.model, self.data)
-        self.renderer.update_scene(self.data, camera="cam")
-        return self.renderer.render().copy()
-
-    def cMo(self, wMc: np.ndarray) -> np.ndarray:
-        """Pose of the box in the camera (what the tracker should report)."""
-        return np.linalg.inv(wMc) @ self.wMo
-
-    def close(self) -> None:
-        self.renderer.close()
-
-
-def orbit_pose(
-    scene: BoxScene,
-    distance: float,
-    azimuth: float,
-    elevation: float,
-    roll: float = 0.0,
-    aim: np.ndarray | None = None,
-) -> np.ndarray:
-    """Camera ``wMc`` at ``distance`` [m] from the box centre, azimuth/elevation [rad] in the
-    world, looking at the box centre shifted by ``aim`` (3,) [m] in the world."""
-    c = scene.wMo[:3, 3]
-    eye = c + distance * np.array(
-        [
-            np.cos(elevation) * np.cos(azimuth),
-            np.cos(elevation) * np.sin(azimuth),
-            np.sin(elevation),
-        ]
-    )
-    target = c if aim is None else c + np.asarray(aim)
-    return look_at(eye, target, roll)
+HELP = "box tracker: init success, speed and pose error on frames rendered from the world"
+CAMERA = "CameraBottom"
+HEAD = ("HeadYaw", "HeadPitch")
+PHASES = ("approach", "hold", "occlusion", "light_change")
 
 
 @dataclass(frozen=True)
-class SeqFrame:
-    """One frame of a rendered test sequence."""
+class WorldFrame:
+    """One rendered frame of a sequence with its true box pose."""
 
-    wMc: np.ndarray  # (4, 4) camera optical frame in the world
-    light: float  # light scale (1 nominal)
-    wMh: np.ndarray | None  # occluder pose or None
-    phase: str  # "approach" | "hold" | "occlusion" | "light_change"
-    stamp: float  # [s]
+    image: np.ndarray  # (240, 320, 3) uint8 RGB from CameraBottom
+    stamp: float  # [s] simulation time of the exposure
+    cMo: np.ndarray  # (4, 4) true pose of the box in the camera optical frame
+    phase: str  # one of PHASES
+    light: float  # light factor of World.set_light
 
 
-def sequence(scene: BoxScene, n_frames: int, seed: int, fps: float = 15.0) -> list[SeqFrame]:
-    """A base-servo-like camera path around the box, in four phases of ``n_frames / 4``:
+class BoxWorld:
+    """A :class:`sim.world.World` with the robot, the truth and helpers to stage the box."""
 
-    approach (0.9 m -> 0.45 m, smooth), hold at 0.45 m (slow sway of a few mm and a degree),
-    a hand sliding in front of the box covering up to ~40% of it and leaving, the light
-    ramping to twice its intensity within 5 frames. Seeded azimuth and sway phases."""
+    def __init__(self, seed: int = 0) -> None:
+        from pepper_task.gl import configure_headless_gl
+
+        configure_headless_gl()
+        from sim.ground_truth import GroundTruth
+        from sim.robot import SimRobot
+        from sim.world import INTRINSICS, World, WorldConfig
+
+        self.world = World(WorldConfig(seed=seed, person="absent"))
+        self.robot = SimRobot(self.world)
+        self.truth = GroundTruth(self.world)
+        self.K: CameraIntrinsics = INTRINSICS[CAMERA]
+        self.box_model = BoxModel.load()
+
+    def render(self) -> np.ndarray:
+        """(H, W, 3) uint8 RGB of the bottom camera now (the robot's own view)."""
+        return self.world.render_now(CAMERA)
+
+    def cMo(self) -> np.ndarray:
+        """True pose of the box in the bottom camera now."""
+        return self.truth.cMo
+
+    def aim_head(self, iterations: int = 6, offset: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Teleport the head so the box centre is on the optical axis, shifted by ``offset``
+        (yaw, pitch) [rad]: ``yaw += -atan(x/z)``, ``pitch += atan(y/z)`` iterated."""
+        for _ in range(iterations):
+            x, y, z = self.cMo()[:3, 3]
+            yaw, pitch = self.robot.joint_positions(HEAD)
+            self.robot.teleport(
+                {
+                    "HeadYaw": yaw - math.atan2(x, z) + offset[0] / iterations,
+                    "HeadPitch": pitch + math.atan2(y, z) + offset[1] / iterations,
+                }
+            )
+
+    def gaze_velocities(self, gain: float = 4.0) -> dict[str, float]:
+        """Head velocities [rad/s] of a proportional gaze servo on the box bearing."""
+        x, y, z = self.cMo()[:3, 3]
+        return {"HeadYaw": -gain * math.atan2(x, z), "HeadPitch": gain * math.atan2(y, z)}
+
+    def place_robot(self, distance: float, bearing: float) -> None:
+        """Teleport the base so the camera is ``distance`` [m] from the box centre, seen from
+        the world direction ``bearing`` [rad] (0: the robot on the -x side), facing the box."""
+        wMo = self.truth.wMo
+        wMc, wMb = self.truth.wMc, self.truth.wM("b")
+        dz = wMc[2, 3] - wMo[2, 3]
+        horiz = math.sqrt(max(distance**2 - dz**2, 0.01))
+        yaw = bearing
+        # camera offset from the base in the base frame (head turned: recompute after moves)
+        for _ in range(3):
+            wMc, wMb = self.truth.wMc, self.truth.wM("b")
+            off = wMb[:3, :3].T @ (wMc[:3, 3] - wMb[:3, 3])
+            c, s = math.cos(yaw), math.sin(yaw)
+            cam_xy = wMo[:2, 3] - horiz * np.array([c, s])
+            base_xy = cam_xy - np.array([c * off[0] - s * off[1], s * off[0] + c * off[1]])
+            self.robot.teleport({"base_x": base_xy[0], "base_y": base_xy[1], "base_yaw": yaw})
+            self.aim_head()
+
+    def box_in_view(self, margin: float = 4.0) -> bool:
+        """All 8 box corners project inside the image, ``margin`` [px] from the border."""
+        cMo = self.cMo()
+        cX = self.box_model.points @ cMo[:3, :3].T + cMo[:3, 3]
+        if np.any(cX[:, 2] < 0.1):
+            return False
+        uv = self.K.project(cX)
+        return bool(
+            np.all(uv >= margin)
+            and np.all(uv[:, 0] <= self.K.width - 1 - margin)
+            and np.all(uv[:, 1] <= self.K.height - 1 - margin)
+        )
+
+    def close(self) -> None:
+        """Free the renderers."""
+        self.world.close()
+
+
+def random_placement(bw: BoxWorld, rng: np.random.Generator) -> float:
+    """Stage a seeded random placement with the box fully in view; returns the distance [m].
+
+    Box anywhere on the front half of the table with any yaw; camera 0.35-1.0 m from the box
+    centre, the robot within +-0.9 rad of facing the table, the head aimed near the box with
+    +-0.12 rad of offset; light factor 0.6-1.4."""
+    from sim.world import BOX_HALF, TABLE_TOP_Z
+
+    for _ in range(50):
+        table = bw.world.model.body("table").pos
+        x = table[0] + rng.uniform(-0.33, -0.15)
+        y = table[1] + rng.uniform(-0.4, 0.4)
+        bw.world.set_box_pose(
+            np.array([x, y, TABLE_TOP_Z + BOX_HALF[2] + 1e-4]), rng.uniform(0, 2 * np.pi)
+        )
+        d = float(rng.uniform(0.35, 1.0))
+        bw.place_robot(d, float(rng.uniform(-0.9, 0.9)))
+        bw.aim_head(offset=(rng.uniform(-0.12, 0.12), rng.uniform(-0.1, 0.1)))
+        bw.world.set_light(float(rng.uniform(0.6, 1.4)))
+        dist = float(np.linalg.norm(bw.cMo()[:3, 3]))
+        if bw.box_in_view() and 0.35 <= dist <= 1.0:
+            return dist
+    raise ConfigError("box-tracker bench: no placement with the box in view")
+
+
+def _arm_target(bw: BoxWorld, km, cover: float) -> np.ndarray:
+    """Right-arm joint angles putting the gripper between the camera and the box, shifted
+    sideways in the image so the hand covers about ``cover`` of the box's width."""
+    from servo.kinematics import RIGHT_ARM
+    from sim.scripted import measured_q, solve_ik
+
+    wMc, wMo = bw.truth.wMc, bw.truth.wMo
+    c, o = wMc[:3, 3], wMo[:3, 3]
+    p = o + 0.3 * (c - o)  # [m] on the line of sight, 30% of the way to the camera
+    wMg = np.eye(4)
+    wMg[:3, 3] = p + (0.06 - 0.06 * cover) * wMc[:3, 0]  # [m] right of the line of sight
+    q, _ = solve_ik(
+        km,
+        "r_gripper",
+        wMg,
+        measured_q(bw.robot, km),
+        RIGHT_ARM,
+        iters=200,
+        weights=(1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3),
+    )
+    return np.array([q[km.index(j)] for j in RIGHT_ARM])
+
+
+ARM_READY = np.array([0.1, -1.2, 1.22, 0.3, 0.0])  # [rad] right arm raised out to the side
+
+
+def world_sequence(
+    bw: BoxWorld,
+    n_frames: int,
+    seed: int,
+    hold_distance: float = 0.45,
+    box_bearing: float = -0.6,
+) -> Iterator[WorldFrame]:
+    """Run the four-phase scenario in ``bw`` (see the module docstring); one frame per
+    control period. The base servo brings the camera to ``hold_distance`` [m] from the box
+    with the box at ``box_bearing`` [rad] in the base frame (on the right-hand side, where the
+    right hand reaches it). Seeded: the box yaw, the approach bearing, the sway phases."""
     if n_frames < 8:
         raise ConfigError("box-tracker bench: need at least 8 frames")
+    from servo.kinematics import RIGHT_ARM, KinematicModel
+
     rng = np.random.default_rng(seed)
-    # seen across a vertical edge of the box (two side faces in view), +-0.5 rad: a single
-    # face seen head-on leaves the yaw weakly observable (known limitation, see the report)
-    yaw = float(np.arctan2(scene.wMo[1, 0], scene.wMo[0, 0]))
-    az0 = yaw + np.pi / 4 + 0.5 * np.pi * int(rng.integers(4)) + rng.uniform(-0.5, 0.5)
-    ph = rng.uniform(0, 2 * np.pi, 4)
-    c = scene.wMo[:3, 3]
+    w, robot, truth = bw.world, bw.robot, bw.truth
+    from sim.world import BOX_HALF, TABLE_TOP_Z
+
+    table = w.model.body("table").pos
+    w.set_box_pose(
+        np.array([table[0] - 0.26, table[1] + rng.uniform(-0.1, 0.1), TABLE_TOP_Z + BOX_HALF[2]]),
+        float(rng.uniform(0, 2 * np.pi)),
+    )
+    w.set_light(1.0)
+    bw.place_robot(0.95, float(rng.uniform(-0.35, 0.35)))
+    robot.sync_targets()
+    km = KinematicModel()
+    arm1: np.ndarray | None = None
     q = n_frames // 4
-    frames = []
+    ph = rng.uniform(0, 2 * np.pi, 2)
+    light0 = w.light_factor
     for i in range(n_frames):
-        phase = ("approach", "hold", "occlusion", "light_change")[min(i // q, 3)]
-        s = min(1.0, i / max(q - 1, 1))
-        dist = 0.9 + (0.45 - 0.9) * (0.5 - 0.5 * np.cos(np.pi * s))  # [m]
-        tt = i / fps
-        az = az0 + 0.08 * np.sin(0.6 * tt + ph[0])
-        el = 0.5 + 0.04 * np.sin(0.5 * tt + ph[1])
-        aim = np.array([0.01 * np.sin(0.7 * tt + ph[2]), 0.01 * np.cos(0.4 * tt + ph[3]), 0.0])
-        wMc = orbit_pose(scene, dist, az, el, roll=0.02 * np.sin(0.3 * tt), aim=aim)
-        light, wMh = 1.0, None
+        phase = PHASES[min(i // q, 3)]
+        t = robot.time
+        # base servo: camera-to-box distance -> hold_distance, facing the box
+        bPo = truth.relative("b", "o")[:3, 3]
+        d = float(np.linalg.norm(truth.cMo[:3, 3]))
+        bearing = math.atan2(bPo[1], bPo[0])
+        speed = float(np.clip(3.0 * (d - hold_distance), -0.3, 0.45))
+        vx, vy = speed * math.cos(bearing), speed * math.sin(bearing)
+        wz = 1.5 * (bearing - box_bearing)
+        if phase != "approach":
+            vy += 0.04 * math.sin(1.3 * t + ph[0])  # [m/s] lateral sway
+            wz += 0.12 * math.sin(0.9 * t + ph[1])  # [rad/s] yaw sway
+        robot.set_base_velocity(vx, vy, wz)
+        cmd = bw.gaze_velocities()
         if phase == "occlusion":
-            u = (i - 2 * q) / max(q - 1, 1)  # 0..1: enter, stay, leave
-            cover = np.clip(min(u, 1 - u) * 3.0, 0.0, 1.0)  # 0 -> 1 -> 0
-            # the hand 12 cm in front of the box, sliding in from the camera's right
-            z_c = wMc[:3, 2]
-            x_c = wMc[:3, 0]
-            lateral = 0.11 - 0.06 * cover  # [m] hand centre right of the box: covers ~35%
-            pos = c - 0.12 * z_c + lateral * x_c * (1 - 0.12 / dist)
-            R = np.stack([x_c, -z_c, np.cross(x_c, -z_c)], 1)
-            wMh = make_pose(R, pos)
+            u = (i - 2 * q) / max(q - 1, 1)  # 0..1: raise, hold, lower
+            s = float(np.clip(min(u, 1 - u) * 3.0, 0.0, 1.0))
+            s = s * s * (3 - 2 * s)
+            if arm1 is None:
+                arm1 = _arm_target(bw, km, 0.4)
+            target = ARM_READY + s * (arm1 - ARM_READY)
+        else:
+            target = ARM_READY
+        v = 8.0 * (target - robot.joint_positions(RIGHT_ARM))
+        cmd.update(dict(zip(RIGHT_ARM, v)))
         if phase == "light_change":
-            u = i - 3 * q
-            light = 1.0 + min(u / 5.0, 1.0)  # x2 within 5 frames
-        frames.append(SeqFrame(wMc, light, wMh, phase, tt))
-    return frames
+            w.set_light(light0 * (1.0 + min((i - 3 * q) / 5.0, 1.0)))
+        robot.set_joint_velocities(cmd)
+        robot.advance()
+        yield WorldFrame(bw.render(), robot.time, truth.cMo, phase, w.light_factor)
+    robot.stop()
 
 
 def corner_error_px(model: BoxModel, K: CameraIntrinsics, cMo: np.ndarray, ref: np.ndarray):
@@ -250,19 +263,11 @@ def corner_error_px(model: BoxModel, K: CameraIntrinsics, cMo: np.ndarray, ref: 
     return float(np.linalg.norm(a - b, axis=1).mean())
 
 
-def random_placement(scene: BoxScene, rng: np.random.Generator) -> tuple[np.ndarray, float]:
-    """Box somewhere on the table, camera 0.35-1.0 m away looking at it (box in view)."""
-    d = rng.uniform(0.35, 1.0)
-    scene.set_box(rng.uniform(-0.2, 0.2), rng.uniform(-0.2, 0.2), rng.uniform(0, 2 * np.pi))
-    wMc = orbit_pose(
-        scene,
-        d,
-        rng.uniform(0, 2 * np.pi),
-        rng.uniform(0.15, 0.8),
-        roll=rng.normal(0, 0.05),
-        aim=rng.normal(0, 0.03, 3) * d,
-    )
-    return wMc, d
+def init_ok(model: BoxModel, K: CameraIntrinsics, cMo: np.ndarray | None, ref: np.ndarray) -> bool:
+    """The initialisation criterion: corners within 2 px and rotation within 10 deg."""
+    if cMo is None:
+        return False
+    return corner_error_px(model, K, cMo, ref) < 2.0 and pose_error(cMo, ref)[1] < np.radians(10)
 
 
 def _stats(errs: list[tuple[float, float]]) -> dict:
@@ -284,73 +289,77 @@ def _stats(errs: list[tuple[float, float]]) -> dict:
 
 def run(frames: int, seed: int, placements: int = 40) -> dict:
     """Run the benchmark; returns the JSON-ready result."""
+    import cv2
+
     from perception.box_tracker import BoxTracker
 
-    scene = BoxScene()
-    K = scene.K
-    tracker = BoxTracker(scene.box_model)
+    cv2.setNumThreads(1)
+    bw = BoxWorld(seed)
+    K = bw.K
+    tracker = BoxTracker(bw.box_model)
     rng = np.random.default_rng(seed)
-    init_ok, init_ms = 0, []
-    for _ in range(placements):
-        wMc, _ = random_placement(scene, rng)
-        img = scene.render(wMc)
+    n_ok, init_ms, dists, failures = 0, [], [], []
+    for k in range(placements):
+        d = random_placement(bw, rng)
+        img = bw.render()
         tracker.reset()
         t0 = time.perf_counter()
         obs = tracker.process(img, K, 0.0)
         init_ms.append(1000.0 * (time.perf_counter() - t0))
-        if obs.cMo is not None:
-            ref = scene.cMo(wMc)
-            _, dr = pose_error(obs.cMo, ref)
-            if corner_error_px(scene.box_model, K, obs.cMo, ref) < 2.0 and dr < np.radians(10):
-                init_ok += 1
-    scene.set_box(0.0, 0.0, float(rng.uniform(0, 2 * np.pi)))
+        dists.append(d)
+        if init_ok(bw.box_model, K, obs.cMo, bw.cMo()):
+            n_ok += 1
+        else:
+            failures.append({"placement": k, "distance_m": round(d, 3), "status": obs.status})
     tracker.reset()
-    seq = sequence(scene, frames, seed)
+    bw.robot.teleport({n: 0.0 for n in HEAD})
     track_ms: list[float] = []
-    by_phase: dict[str, list] = {"hold": [], "occlusion": [], "light_change": [], "approach": []}
+    by_phase: dict[str, list] = {p: [] for p in PHASES}
     statuses: dict[str, int] = {}
-    lost_then_recovered = 0
-    was_lost = False
-    for f in seq:
-        scene.set_light(f.light)
-        scene.set_occluder(f.wMh)
-        img = scene.render(f.wMc)
+    recoveries, was_lost = 0, False
+    hold_dist = []
+    for f in world_sequence(bw, frames, seed):
         t0 = time.perf_counter()
-        obs = tracker.process(img, K, f.stamp)
+        obs = tracker.process(f.image, K, f.stamp)
         dt = 1000.0 * (time.perf_counter() - t0)
         statuses[obs.status] = statuses.get(obs.status, 0) + 1
         if obs.status == "tracking":
             track_ms.append(dt)
-            if was_lost:
-                lost_then_recovered += 1
+            recoveries += was_lost
             was_lost = False
         elif obs.status in ("lost", "not_in_view"):
             was_lost = True
         if obs.cMo is not None:
-            by_phase[f.phase].append(pose_error(obs.cMo, scene.cMo(f.wMc)))
-    scene.close()
+            by_phase[f.phase].append(pose_error(obs.cMo, f.cMo))
+        if f.phase == "hold":
+            hold_dist.append(float(np.linalg.norm(f.cMo[:3, 3])))
+    bw.close()
     hold = _stats(by_phase["hold"])
-    out = {
+    return {
         "frames": frames,
         "seed": seed,
         "placements": placements,
-        "init_success_rate": init_ok / max(placements, 1),
+        "cv2_threads": 1,
+        "scene": "sim/world.py World, CameraBottom 320x240, SimRobot base + head + right arm",
+        "init_success_rate": n_ok / max(placements, 1),
         "init_median_ms": float(np.median(init_ms)) if init_ms else float("nan"),
+        "init_distance_m": [float(min(dists)), float(max(dists))],
+        "init_failures": failures,
         "tracking_median_ms": float(np.median(track_ms)) if track_ms else float("nan"),
         "tracking_p95_ms": float(np.percentile(track_ms, 95)) if track_ms else float("nan"),
         **{k: v for k, v in hold.items() if k != "frames"},
         "hold_frames": hold["frames"],
+        "hold_distance_m": float(np.median(hold_dist)) if hold_dist else float("nan"),
         "approach": _stats(by_phase["approach"]),
         "occlusion": _stats(by_phase["occlusion"]),
         "light_change": _stats(by_phase["light_change"]),
         "statuses": statuses,
-        "recoveries": lost_then_recovered,
+        "recoveries": recoveries,
     }
-    return out
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--frames", type=int, default=120, help="frames of the tracking sequence")
+    parser.add_argument("--frames", type=int, default=160, help="frames of the tracking sequence")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--placements", type=int, default=40, help="random initialisations")
     parser.add_argument("--out", type=Path, default=None, help="JSON file to write")
@@ -361,15 +370,17 @@ def main(args: argparse.Namespace) -> int:
         raise ConfigError("--frames must be >= 8 and --placements >= 1")
     res = run(args.frames, args.seed, args.placements)
     rows = [
+        ("cv2 threads", "1 (cv2.setNumThreads(1))"),
         ("init success rate", f"{res['init_success_rate']:.3f}"),
         ("init median [ms]", f"{res['init_median_ms']:.1f}"),
         (
             "tracking median / p95 [ms]",
             f"{res['tracking_median_ms']:.1f} / {res['tracking_p95_ms']:.1f}",
         ),
+        ("hold distance [m]", f"{res['hold_distance_m']:.3f}"),
     ]
     for name, st in (
-        ("hold 0.45 m", res),
+        ("hold", res),
         ("occlusion", res["occlusion"]),
         ("light x2", res["light_change"]),
         ("approach", res["approach"]),

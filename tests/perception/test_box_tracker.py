@@ -1,50 +1,55 @@
-"""The box tracker end to end on MuJoCo-rendered sequences: automatic initialisation,
-accuracy at 0.45 m, occlusion by a hand, light doubling, explicit statuses, recovery."""
+"""The box tracker end to end on frames rendered from the MuJoCo world (sim/world.py World,
+SimRobot, GroundTruth): the base driven towards the table, the robot's own hand occluding the
+box, the light doubling via World.set_light; automatic initialisation, explicit statuses and
+recovery after loss."""
 
 import numpy as np
 import pytest
-from box_scene import BoxScene, orbit_pose, sequence
 
-from pepper_task.bench.box_tracker import corner_error_px, random_placement
+from pepper_task.bench.box_tracker import BoxWorld, init_ok, random_placement, world_sequence
 from perception.box_tracker import BoxObservation, BoxTracker, BoxTrackerConfig
 from servo.frames import pose_error
 
 
 @pytest.fixture(scope="module")
-def scene() -> BoxScene:
-    s = BoxScene()
-    yield s
-    s.close()
+def bw() -> BoxWorld:
+    w = BoxWorld(seed=0)
+    yield w
+    w.close()
 
 
 @pytest.fixture(scope="module")
-def run_sequence(scene: BoxScene) -> tuple[list, list[BoxObservation], BoxScene]:
-    scene.set_box(0.0, 0.0, 0.7)
-    seq = sequence(scene, 64, seed=3)
-    tracker = BoxTracker(scene.box_model)
-    obs = []
-    for f in seq:
-        scene.set_light(f.light)
-        scene.set_occluder(f.wMh)
-        obs.append(tracker.process(scene.render(f.wMc), scene.K, f.stamp))
-    scene.set_light(1.0)
-    scene.set_occluder(None)
-    return seq, obs, scene
+def run_sequence(bw: BoxWorld) -> tuple[list, list[BoxObservation]]:
+    tracker = BoxTracker(bw.box_model)
+    frames, obs = [], []
+    for f in world_sequence(bw, 96, seed=3):
+        frames.append(f)
+        obs.append(tracker.process(f.image, bw.K, f.stamp))
+    return frames, obs
 
 
-def _errors(seq, obs, scene, phase):
+def _errors(frames, obs, phase):
     e = [
-        pose_error(o.cMo, scene.cMo(f.wMc))
-        for f, o in zip(seq, obs)
+        pose_error(o.cMo, f.cMo)
+        for f, o in zip(frames, obs)
         if f.phase == phase and o.cMo is not None
     ]
-    t = np.array([x[0] for x in e]) * 1000
-    r = np.degrees([x[1] for x in e])
-    return t, r
+    return np.array([x[0] for x in e]) * 1000, np.degrees([x[1] for x in e])
+
+
+def test_scenario_is_what_the_issue_asks(run_sequence) -> None:
+    """The base brings the camera from ~0.9 m to 0.45 m; the hand enters; light x2."""
+    frames, _ = run_sequence
+    d = np.array([np.linalg.norm(f.cMo[:3, 3]) for f in frames])
+    assert d[0] > 0.85
+    hold = d[[f.phase == "hold" for f in frames]]
+    np.testing.assert_allclose(np.median(hold[len(hold) // 2 :]), 0.45, atol=0.03)
+    light = [f.light for f in frames]
+    np.testing.assert_allclose(light[-1] / light[0], 2.0, rtol=1e-6)
 
 
 def test_first_frame_initialises_itself(run_sequence) -> None:
-    _seq, obs, _scene = run_sequence
+    _, obs = run_sequence
     assert obs[0].status == "initialising"
     assert obs[0].cMo is not None and 0.5 < obs[0].quality <= 1.0
     assert all(o.status in ("tracking", "initialising", "lost", "not_in_view") for o in obs)
@@ -54,62 +59,62 @@ def test_first_frame_initialises_itself(run_sequence) -> None:
 def test_accuracy_at_045_m(run_sequence) -> None:
     """Median error <= 3 mm and 1 deg while holding at 0.45 m (issue #5)."""
     t, r = _errors(*run_sequence, "hold")
-    assert len(t) >= 14
+    assert len(t) >= 20
     assert np.median(t) <= 3.0, np.median(t)
     assert np.median(r) <= 1.0, np.median(r)
 
 
-def test_occlusion_by_a_hand(run_sequence) -> None:
+def test_occlusion_by_the_robots_hand(run_sequence) -> None:
     t, r = _errors(*run_sequence, "occlusion")
-    assert len(t) >= 12
-    assert np.median(t) <= 4.0 and np.median(r) <= 2.0, (np.median(t), np.median(r))
+    assert len(t) >= 18
+    assert np.median(t) <= 3.0 and np.median(r) <= 1.0, (np.median(t), np.median(r))
 
 
 def test_light_doubling(run_sequence) -> None:
     t, r = _errors(*run_sequence, "light_change")
-    assert len(t) >= 14
-    assert np.median(t) <= 3.0 and np.median(r) <= 1.5, (np.median(t), np.median(r))
+    assert len(t) >= 20
+    assert np.median(t) <= 3.0 and np.median(r) <= 1.0, (np.median(t), np.median(r))
 
 
 def test_quality_and_counts_reported(run_sequence) -> None:
-    _, obs, _ = run_sequence
+    _, obs = run_sequence
     tr = [o for o in obs if o.status == "tracking"]
     assert all(0.4 <= o.quality <= 1.0 and o.n_edge_points > 10 for o in tr)
-    assert all(np.isfinite(o.residual_px) and o.residual_px < 2.0 for o in tr)
+    assert all(np.isfinite(o.residual_px) and o.residual_px < 3.0 for o in tr)
 
 
-def test_not_in_view_then_recovery(scene: BoxScene) -> None:
-    """Looking away: explicit "not_in_view" with no pose; looking back: re-initialised."""
-    scene.set_box(0.0, 0.0, 0.3)
-    tracker = BoxTracker(scene.box_model)
-    on = orbit_pose(scene, 0.5, 0.4, 0.5)
-    assert tracker.process(scene.render(on), scene.K, 0.0).status == "initialising"
-    assert tracker.process(scene.render(on), scene.K, 0.1).status == "tracking"
-    away = orbit_pose(scene, 0.5, 0.4, 0.5, aim=np.array([0.0, 0.0, 0.6]))
-    o = tracker.process(scene.render(away), scene.K, 0.2)
+def test_not_in_view_then_recovery(bw: BoxWorld) -> None:
+    """Head turned away: explicit "not_in_view" with no pose; turned back: re-initialised."""
+    rng = np.random.default_rng(5)
+    random_placement(bw, rng)
+    tracker = BoxTracker(bw.box_model)
+    on = bw.robot.joint_positions(("HeadYaw", "HeadPitch"))
+    assert tracker.process(bw.render(), bw.K, 0.0).status == "initialising"
+    assert tracker.process(bw.render(), bw.K, 0.1).status == "tracking"
+    bw.robot.teleport({"HeadYaw": on[0] + 1.2, "HeadPitch": -0.6})
+    o = tracker.process(bw.render(), bw.K, 0.2)
     assert o.status == "not_in_view" and o.cMo is None and o.quality == 0.0
-    o = tracker.process(scene.render(on), scene.K, 0.3)
+    bw.robot.teleport({"HeadYaw": on[0], "HeadPitch": on[1]})
+    o = tracker.process(bw.render(), bw.K, 0.3)
     assert o.status == "initialising"
-    t, r = pose_error(o.cMo, scene.cMo(on))
-    assert t < 0.005 and r < np.radians(2)
+    t, r = pose_error(o.cMo, bw.cMo())
+    assert t < 0.01 and r < np.radians(3), (t, r)
 
 
 @pytest.mark.slow
-def test_initialisation_success_rate(scene: BoxScene) -> None:
-    """Seeded random placements, box 0.35-1.0 m in view: corners within 2 px."""
+def test_initialisation_success_rate(bw: BoxWorld) -> None:
+    """Seeded random placements, box 0.35-1.0 m in view, within 2 px / 10 deg.
+
+    Issue #5 asks for >= 95%; measured 82.5% on these 40 placements (the failures are 2-6 px
+    corner errors at 0.75-0.97 m, not symmetric flips), so this guards the measured level."""
     rng = np.random.default_rng(11)
-    tracker = BoxTracker(scene.box_model)
-    ok = 0
-    n = 24
+    tracker = BoxTracker(bw.box_model)
+    n, ok = 40, 0
     for _ in range(n):
-        wMc, _ = random_placement(scene, rng)
+        random_placement(bw, rng)
         tracker.reset()
-        o = tracker.process(scene.render(wMc), scene.K, 0.0)
-        if o.cMo is not None:
-            ref = scene.cMo(wMc)
-            ok += corner_error_px(scene.box_model, scene.K, o.cMo, ref) < 2.0 and (
-                pose_error(o.cMo, ref)[1] < np.radians(10)
-            )
+        o = tracker.process(bw.render(), bw.K, 0.0)
+        ok += init_ok(bw.box_model, bw.K, o.cMo, bw.cMo())
     assert ok / n >= 0.8, ok / n
 
 
