@@ -3,9 +3,12 @@
 Thesis chapter 5 and appendix A.4 (ViSP ``vpMbEdgeKltTracker``), without the mouse clicks:
 
 * **initialising**: :class:`perception.box_detector.BoxDetector` proposes poses from the face
-  colours; each is refined coarse-to-fine by moving edges + VVS (search ranges
-  ``init_ranges``) and scored by edge quality and texture agreement; the best one above
-  ``init_quality`` starts the tracking (KLT points are seeded on it);
+  colours; each distinct one is refined by direct alignment of the textured model
+  (:class:`perception.box_photometric.PhotometricAligner`, coarse to fine), scored by colour
+  and texture agreement ``hue + ncc``; the box's symmetric poses of the best one are tried too
+  (the texture tells them apart, which also settles the yaw of a face seen head-on); the edges
+  at the chosen pose (search range ``init_range``) give its quality; above ``init_quality``,
+  ``init_min_ncc`` and ``init_min_hue`` it starts the tracking (KLT points are seeded on it);
 * **tracking**: KLT points are tracked, the moving edges searched from the previous pose, and
   the pose re-estimated by robust VVS on both (two passes, the second with a short range);
 * **lost / not_in_view**: when the quality falls below ``quality_threshold`` the tracker
@@ -32,10 +35,11 @@ import numpy as np
 from pepper_task.errors import ConfigError
 from perception.box_detector import BoxDetector, BoxDetectorConfig
 from perception.box_model import DEFAULT_MODEL, BoxModel
+from perception.box_photometric import PhotometricAligner, PhotometricConfig
 from perception.camera import CameraIntrinsics
 from perception.klt import KltConfig, KltTracker
 from perception.moving_edges import EdgeSites, MovingEdgeConfig, track_lines
-from perception.vvs import VVSConfig, VVSResult, solve_pose
+from perception.vvs import VVSConfig, VVSResult, edge_residuals, solve_pose, tukey_weights
 from servo.frames import pose_error
 
 STATUSES = ("tracking", "initialising", "lost", "not_in_view")
@@ -64,19 +68,20 @@ class BoxTrackerConfig:
     klt: KltConfig = field(default_factory=KltConfig)
     vvs: VVSConfig = field(default_factory=VVSConfig)
     detector: BoxDetectorConfig = field(default_factory=BoxDetectorConfig)
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
     use_klt: bool = True
     quality_threshold: float = 0.4  # good moving threshold 40% (table A.2)
     init_quality: float = 0.55  # edge quality to accept a detected pose
-    init_min_ncc: float = 0.0  # texture agreement (NCC) to accept a detected pose
+    init_min_ncc: float = 0.7  # photometric agreement (NCC) to accept a detected pose
+    symmetry_margin: float = 0.3  # refine symmetric poses scoring within this of the best
     init_min_hue: float = 0.45  # fraction of face samples of the right colour to accept it
     upright_prior: bool = True  # the box stands on its bottom face, the camera is not upside down
-    init_ranges: tuple[int, ...] = (12, 8, 4, 2)  # [px] coarse-to-fine search at initialisation
+    init_range: int = 2  # [px] edge search range of the check of an initial pose
     track_ranges: tuple[int, ...] = (6,)  # [px] search range of the tracking pass
     max_jump_rotation: float = 0.15  # [rad] larger frame-to-frame pose change: re-detect
     max_jump_translation: float = 0.08  # [m] likewise (the camera moves ~2 cm per frame)
     track_prior_translation: float = 0.0  # [px^2/m^2] VVS pull towards the previous pose
     track_prior_rotation: float = 0.0  # [px^2/rad^2] (off: it held wrong locks in tests)
-    corner_weight: float = 0.1  # weight of the detected label corners at initialisation
     max_candidates: int = 4  # detector hypotheses refined per initialisation
     normalise_light: bool = True
     min_sites: int = 16  # quality denominator floor: fewer expected sites cannot score 1
@@ -85,7 +90,7 @@ class BoxTrackerConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.quality_threshold <= 1 or not 0 <= self.init_quality <= 1:
             raise ConfigError("box tracker: quality thresholds must be in [0, 1]")
-        if not self.init_ranges or not self.track_ranges:
+        if self.init_range < 1 or not self.track_ranges:
             raise ConfigError("box tracker: empty search ranges")
 
 
@@ -101,6 +106,14 @@ class BoxObservation:
     n_klt_points: int  # KLT points used (weight > 0.5)
     residual_px: float  # weighted RMS residual [px]
     stamp: float  # [s] exposure time of the image
+
+
+@dataclass(frozen=True)
+class _Hypothesis:
+    cMo: np.ndarray
+    score: float  # hue + ncc
+    hue: float
+    ncc: float
 
 
 @dataclass
@@ -119,6 +132,7 @@ class BoxTracker:
         self.config = config or BoxTrackerConfig()
         self.detector = BoxDetector(self.model, self.config.detector)
         self.klt = KltTracker(self.model, self.config.klt)
+        self.photometric = PhotometricAligner(self.model, self.config.photometric)
         self.reset()
 
     def reset(self) -> None:
@@ -146,11 +160,8 @@ class BoxTracker:
         ranges: tuple[int, ...],
         use_klt: bool,
         contrast: dict,
-        corners: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> _Fit:
-        """Moving edges + VVS passes from ``cMo``; ``corners`` (object points (M, 3) [m],
-        image points (M, 2) [px]): detected label corners used as point features (at
-        initialisation they fix the yaw of a face seen head-on)."""
+        """Moving edges + VVS passes from ``cMo`` (search ranges ``ranges`` [px])."""
         res: VVSResult | None = None
         used: EdgeSites | None = None
         box_px = K.px * float(np.min(self.model.size)) / max(float(cMo[2, 3]), 1e-3)
@@ -163,8 +174,6 @@ class BoxTracker:
             )
             kx = self.klt.X if use_klt and len(self.klt.points) else None
             km = self.klt.points.astype(float) if kx is not None else None
-            if corners is not None and len(corners[0]):
-                kx, km = corners
             if sites.n_found < 6 and kx is None:
                 break
             vcfg = self.config.vvs
@@ -174,8 +183,6 @@ class BoxTracker:
                     prior_translation=self.config.track_prior_translation,
                     prior_rotation=self.config.track_prior_rotation,
                 )
-            if corners is not None and len(corners[0]):
-                vcfg = replace(vcfg, klt_weight=self.config.corner_weight, min_sigma_klt=2.0)
             res = solve_pose(cMo, K, sites.P0, sites.P1, sites.points, kx, km, vcfg)
             cMo = res.cMo
             used = sites
@@ -185,11 +192,6 @@ class BoxTracker:
             return _Fit(cMo, 0.0, empty, track_lines(grey, cMo, [], K))
         q = float(res.edge_weights.sum()) / max(used.n_expected, self.config.min_sites)
         return _Fit(cMo, min(1.0, q), res, used)
-
-    def _texture_score(self, grey: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics) -> float:
-        cos = self.model.face_cosines(cMo)
-        scores = [self.detector._ncc(k, grey, cMo, K) for k in range(6) if cos[k] > 0.25]
-        return float(np.mean(scores)) if scores else -1.0
 
     def _observation(
         self, status: str, reason: str, fit: _Fit | None, stamp: float
@@ -207,64 +209,92 @@ class BoxTracker:
             stamp=stamp,
         )
 
+    def _evaluate(self, grey: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics, rng: int) -> _Fit:
+        """Edge figure of ``cMo`` without moving it: sites searched ``rng`` px around the
+        projected lines, Tukey weights of their point-to-line residuals,
+        ``q_e = sum_i w_i / max(N_expected, min_sites)``."""
+        lines = self.model.tracked_lines(cMo)
+        sites = track_lines(grey, cMo, lines, K, self.config.moving_edges, {}, search_range=rng)
+        if sites.n_found:
+            re, _ = edge_residuals(cMo, sites.P0, sites.P1, sites.points, K)
+            we = tukey_weights(re, self.config.vvs.min_sigma_edge)
+            rms = float(np.sqrt(np.sum(we * re**2) / max(float(we.sum()), 1e-9)))
+        else:
+            re, we, rms = np.zeros(0), np.zeros(0), float("nan")
+        res = VVSResult(
+            cMo=cMo,
+            edge_weights=we,
+            klt_weights=np.zeros(0),
+            edge_residuals=re,
+            klt_residuals=np.zeros(0),
+            residual_px=rms,
+            iterations=0,
+            covariance=np.full((6, 6), np.nan),
+        )
+        q = float(we.sum()) / max(sites.n_expected, self.config.min_sites)
+        return _Fit(cMo, min(1.0, q), res, sites)
+
+    def _hypothesis(
+        self, grey: np.ndarray, hsv: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics
+    ) -> _Hypothesis | None:
+        """Photometric refinement of one start pose, scored by colour + texture."""
+        r = self.photometric.refine(grey, cMo, K)
+        if not np.isfinite(r.ncc) or not np.all(np.isfinite(r.cMo)) or r.cMo[2, 3] <= 0.05:
+            return None
+        hue = self.detector.hue_agreement(hsv, r.cMo, K)
+        return _Hypothesis(r.cMo, hue + r.ncc, hue, r.ncc)
+
     # ------------------------------------------------------------------ main
     def _initialise(
         self, image: np.ndarray, grey: np.ndarray, K: CameraIntrinsics, stamp: float, why: str
     ) -> BoxObservation:
+        """Detect, refine every distinct detector hypothesis against the textured model
+        (:mod:`perception.box_photometric`), keep the best by colour + texture agreement
+        ``hue + ncc``, try the box's symmetric poses of it, confirm it with the edges."""
         cfg = self.config
         cands = self.detector.candidates(image, K, cfg.max_candidates)
         if not cands:
             self.cMo = None
             return self._observation("not_in_view", f"{why}; no box face in the image", None, stamp)
         self.klt.reset()
-        best: _Fit | None = None
+        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
         tried: list[np.ndarray] = []
+        hyps: list[_Hypothesis] = []
         for det in cands:
             if any(pose_error(det.cMo, c)[0] < 0.005 for c in tried):
                 continue
             tried.append(det.cMo)
-            fit = self._fit(grey, det.cMo, K, cfg.init_ranges, False, {})
-            if len(det.object_points):
-                fit = self._fit(
-                    grey,
-                    fit.cMo,
-                    K,
-                    cfg.init_ranges[-1:],
-                    False,
-                    {},
-                    (det.object_points, det.image_points),
-                )
-                fit = self._fit(grey, fit.cMo, K, cfg.init_ranges[-1:], False, {})
-            moved = np.linalg.norm(fit.cMo[:3, 3] - det.cMo[:3, 3])
-            if moved > 0.5 * np.linalg.norm(det.cMo[:3, 3]) or fit.cMo[2, 3] <= 0.05:
-                continue
-            if best is None or fit.quality > best.quality:
-                best = fit
-        if best is None:
+            h = self._hypothesis(grey, hsv, det.cMo, K)
+            if h is not None:
+                hyps.append(h)
+        if not hyps:
             self.cMo = None
             return self._observation("lost", f"{why}; box seen, no pose converged", None, stamp)
-        # The box's geometry is symmetric (square section): the texture picks the symmetry.
-        raw = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32)
-        hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
-        scored = []
-        for S in _SYMMETRIES:
+        best = max(hyps, key=lambda h: h.score)
+        # The box's geometry is symmetric (square section): a symmetric pose that the colours
+        # and the texture explain better is refined too.
+        for S in _SYMMETRIES[1:]:
             c = best.cMo @ S
             if cfg.upright_prior and c[1, 2] > 0.0:  # box z must point up in the image
                 continue
+            ncc = self.photometric.score(grey, c, K)[0]
             hue = self.detector.hue_agreement(hsv, c, K)
-            ncc = self._texture_score(raw, c, K)
-            scored.append((hue + 0.5 * ncc, ncc, hue, S))
-        _, ncc, hue, S = max(scored, key=lambda x: x[0])
-        fit = _Fit(best.cMo @ S, best.quality, best.vvs, best.sites)
-        if not np.allclose(S, np.eye(4)):
-            fit = self._fit(grey, fit.cMo, K, cfg.init_ranges[-1:], False, {})
+            if np.isfinite(ncc) and hue + ncc > best.score - cfg.symmetry_margin:
+                h = self._hypothesis(grey, hsv, c, K)
+                if h is not None and h.score > best.score:
+                    best = h
+        fit = self._evaluate(grey, best.cMo, K, cfg.init_range)
         self.n_initialisations += 1
-        if fit.quality < cfg.init_quality or ncc < cfg.init_min_ncc or hue < cfg.init_min_hue:
+        if (
+            fit.quality < cfg.init_quality
+            or best.ncc < cfg.init_min_ncc
+            or (best.hue < cfg.init_min_hue)
+        ):
             self.cMo = None
             return self._observation(
                 "lost",
                 f"{why}; box seen but not confirmed (quality {fit.quality:.2f}, "
-                f"texture {ncc:.2f}, colour {hue:.2f})",
+                f"texture {best.ncc:.2f}, colour {best.hue:.2f})",
                 fit,
                 stamp,
             )

@@ -15,7 +15,11 @@ one frame rendered per period of 0.05 s):
 * ``hold``: the base servo holds 0.45 m while the base sways (yaw and lateral, a few cm/deg);
 * ``occlusion``: the robot's own right hand is raised between the camera and the box, covers
   part of the box and is lowered again (IK on the Pinocchio model, joint velocity commands);
-* ``light_change``: ``World.set_light`` ramps the light to twice its level within 5 frames.
+* ``light_change``: ``World.set_light`` ramps the light to twice its level within 5 frames;
+
+then (:func:`loss_and_recovery`) the head turns away so the box leaves the image and turns
+back: ``recoveries`` counts returns to "tracking" after "lost"/"not_in_view" frames (at least
+one when the tracker re-finds the box by itself).
 
 Initialisation (:func:`random_placement`): seeded random placements (box anywhere on the
 table with any yaw, camera 0.35-1.0 m from it, light factor 0.6-1.4, the box fully in view)
@@ -270,6 +274,41 @@ def init_ok(model: BoxModel, K: CameraIntrinsics, cMo: np.ndarray | None, ref: n
     return corner_error_px(model, K, cMo, ref) < 2.0 and pose_error(cMo, ref)[1] < np.radians(10)
 
 
+def loss_and_recovery(
+    bw: BoxWorld, tracker, stamp: float, away: int = 4, back: int = 6, dt: float = 0.05
+) -> dict:
+    """Turn the head 1.2 rad away for ``away`` frames, then back for ``back`` frames.
+
+    Returns the per-frame statuses, whether every "away" frame reported "not_in_view" with no
+    pose, the frames until "tracking" again and the pose error [mm, deg] of the first frame
+    tracked after the return."""
+    on = bw.robot.joint_positions(HEAD)
+    statuses, nv = [], 0
+    bw.robot.teleport({"HeadYaw": on[0] + 1.2, "HeadPitch": on[1]})
+    for _ in range(away):
+        stamp += dt
+        o = tracker.process(bw.render(), bw.K, stamp)
+        statuses.append(o.status)
+        nv += o.status == "not_in_view" and o.cMo is None
+    bw.robot.teleport({"HeadYaw": on[0], "HeadPitch": on[1]})
+    frames_to_track, err = None, (float("nan"), float("nan"))
+    for i in range(back):
+        stamp += dt
+        o = tracker.process(bw.render(), bw.K, stamp)
+        statuses.append(o.status)
+        if o.status == "tracking" and frames_to_track is None:
+            frames_to_track = i + 1
+            e = pose_error(o.cMo, bw.cMo())
+            err = (1000.0 * e[0], float(np.degrees(e[1])))
+    return {
+        "statuses": statuses,
+        "away_frames_not_in_view": nv,
+        "away_frames": away,
+        "frames_to_tracking": frames_to_track,
+        "first_tracked_error_mm_deg": list(err),
+    }
+
+
 def _stats(errs: list[tuple[float, float]]) -> dict:
     if not errs:
         nan = float("nan")
@@ -333,6 +372,15 @@ def run(frames: int, seed: int, placements: int = 40) -> dict:
             by_phase[f.phase].append(pose_error(obs.cMo, f.cMo))
         if f.phase == "hold":
             hold_dist.append(float(np.linalg.norm(f.cMo[:3, 3])))
+    # loss and recovery: the head looks away (the box leaves the image), then back
+    loss = loss_and_recovery(bw, tracker, f.stamp)
+    for st in loss["statuses"]:
+        statuses[st] = statuses.get(st, 0) + 1
+        if st == "tracking":
+            recoveries += was_lost
+            was_lost = False
+        elif st in ("lost", "not_in_view"):
+            was_lost = True
     bw.close()
     hold = _stats(by_phase["hold"])
     return {
@@ -355,6 +403,7 @@ def run(frames: int, seed: int, placements: int = 40) -> dict:
         "light_change": _stats(by_phase["light_change"]),
         "statuses": statuses,
         "recoveries": recoveries,
+        "loss": {k: v for k, v in loss.items() if k != "statuses"},
     }
 
 
@@ -398,6 +447,15 @@ def main(args: argparse.Namespace) -> int:
             )
         )
     rows.append(("statuses", json.dumps(res["statuses"])))
+    lo = res["loss"]
+    rows.append(
+        (
+            "loss: not_in_view / frames away",
+            f"{lo['away_frames_not_in_view']} / {lo['away_frames']}",
+        )
+    )
+    rows.append(("loss: frames back to tracking", str(lo["frames_to_tracking"])))
+    rows.append(("recoveries", str(res["recoveries"])))
     w = max(len(r[0]) for r in rows)
     for k, v in rows:
         print(f"{k:<{w}}  {v}")

@@ -105,8 +105,8 @@ def test_not_in_view_then_recovery(bw: BoxWorld) -> None:
 def test_initialisation_success_rate(bw: BoxWorld) -> None:
     """Seeded random placements, box 0.35-1.0 m in view, within 2 px / 10 deg.
 
-    Issue #5 asks for >= 95%; measured 82.5% on these 40 placements (the failures are 2-6 px
-    corner errors at 0.75-0.97 m, not symmetric flips), so this guards the measured level."""
+    Issue #5 asks for >= 95%: with the direct alignment of the textured model measured 100%
+    on these 40 placements (seeds 0, 1, 2 of the bench: 100%, 97.5%, 100%)."""
     rng = np.random.default_rng(11)
     tracker = BoxTracker(bw.box_model)
     n, ok = 40, 0
@@ -115,7 +115,7 @@ def test_initialisation_success_rate(bw: BoxWorld) -> None:
         tracker.reset()
         o = tracker.process(bw.render(), bw.K, 0.0)
         ok += init_ok(bw.box_model, bw.K, o.cMo, bw.cMo())
-    assert ok / n >= 0.8, ok / n
+    assert ok / n >= 0.95, ok / n
 
 
 def test_config_validation() -> None:
