@@ -91,16 +91,43 @@ class PhotometricResult:
     converged: bool  # the last level ended on a small step
 
 
+@dataclass(frozen=True)
+class Linearisation:
+    """Residual and Jacobian of the alignment at one pose (:meth:`PhotometricAligner.linearise`)."""
+
+    box: tuple[int, int, int, int]  # (x0, y0, x1, y1) region of interest [px]
+    valid: np.ndarray  # (h, w) bool pixels used
+    coef: np.ndarray  # (2 x faces,) photometric parameters (a_k, b_k) per face
+    r: np.ndarray  # (N,) [grey levels] M - I_sigma at the used pixels
+    weights: np.ndarray  # (N,) Tukey weights of r
+    J: np.ndarray | None  # (N, 6) dr/dv [grey levels per (m, rad)] for cMo <- exp(v)^-1 cMo
+    A: np.ndarray  # (N, 2F) photometric basis of the faces present
+    y: np.ndarray  # (N,) [grey levels] the blurred image I_sigma at the used pixels
+
+
 @dataclass
 class _Render:
     """Model appearance of the region of interest at one pose."""
 
     x0: int
     y0: int
-    face: np.ndarray  # (h, w) int8 face index per pixel, -1 off the box
-    tex: np.ndarray  # (h, w) float32 model grey level T_k(u)
-    depth: np.ndarray  # (h, w) [m] depth Z of the face point seen at each pixel
+    face: np.ndarray  # (h, w) int8 face index of the largest coverage per pixel, -1 off the box
+    depth: np.ndarray  # (h, w) [m] depth Z of that face's point seen at each pixel
     faces: list[int]  # faces present
+    coverage: list[np.ndarray]  # per present face: (h, w) float32 pixel coverage c_k in [0, 1]
+    layers: list[np.ndarray]  # per present face: (h, w) float32 texture T_k (extended outside)
+    # per present face, when rendered with gradients: (grad_u c_k, grad_u T_k, Z_k), each
+    # gradient a pair of (h, w) arrays (d/du, d/dv) [1/px], Z_k [m] the depth of face k's plane
+    # (0 where the ray misses it)
+    grads: list[tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]]
+
+    @property
+    def tex(self) -> np.ndarray:
+        """(h, w) float32 coverage-weighted model grey level ``sum_k c_k T_k``."""
+        out = np.zeros(self.face.shape, np.float32)
+        for c, t in zip(self.coverage, self.layers):
+            out += c * t
+        return out
 
 
 class PhotometricAligner:
@@ -146,6 +173,12 @@ class PhotometricAligner:
         dt = np.linalg.norm(uv[2] - uv[0])
         return 1.0 / max(min(ds, dt), 1e-6)
 
+    def texel_sigmas(self, cMo: np.ndarray, K: CameraIntrinsics) -> np.ndarray:
+        """(faces,) texture pre-filter [texels] at ``cMo``: ``texel_blur`` x footprint."""
+        return np.array(
+            [self.config.texel_blur * self._footprint(k, cMo, K) for k in range(len(self._cells))]
+        )
+
     def roi(self, cMo: np.ndarray, K: CameraIntrinsics, pad: int) -> tuple[int, int, int, int]:
         """(x0, y0, x1, y1) pixel box around the projected corners, ``pad`` wider, clipped."""
         cX = self.model.points @ cMo[:3, :3].T + cMo[:3, 3]
@@ -159,51 +192,159 @@ class PhotometricAligner:
         return x0, y0, max(x0, x1), max(y0, y1)
 
     def render(
-        self, cMo: np.ndarray, K: CameraIntrinsics, box: tuple[int, int, int, int]
+        self,
+        cMo: np.ndarray,
+        K: CameraIntrinsics,
+        box: tuple[int, int, int, int],
+        gradients: bool = False,
+        texel_sigma: np.ndarray | None = None,
     ) -> _Render:
         """Ray-cast the visible faces into the pixel box ``box`` = (x0, y0, x1, y1).
 
         With the ray ``(x, y, 1)``: ``Z = e_c / (n_c . (x, y, 1))`` and the cell coordinate
         ``s = (R^T (Z ray - t) - P_0) . c_s / |c_s|^2 = Z (ray . R c_s) / |c_s|^2 + const``
-        (likewise t): all per-pixel work is on 2-D arrays."""
+        (likewise t): all per-pixel work is on 2-D arrays.
+
+        Face k covers the pixel u by the anti-aliased fraction
+
+            c_k(u) = prod_i clip(1/2 + d_i(u), 0, 1),
+
+        ``d_i`` the signed distance [px] of u to the i-th edge of the face's projected
+        quadrilateral (positive inside): a box filter of the face indicator across each edge,
+        so that the model moves continuously with the pose (a point-sampled mask jumps by whole
+        pixels, and those jumps swamp the weakly observed directions of a small box). Two
+        visible faces sharing an edge sum to 1 along it.
+
+        With ``gradients`` the image gradients of c_k (analytic, from the edge normals) and of
+        T_k (the chain rule ``grad_u T = (d(s, t)/du)^T grad_(s,t) T`` through the cell's own
+        gradient, exact for the pre-filtered texture) are returned too. ``texel_sigma`` (per
+        face [texels]) fixes the texture pre-filter (default: :meth:`texel_sigmas` at
+        ``cMo``); :meth:`refine` holds it during an alignment so that the model is a smooth
+        function of the pose (the quantised pre-filter would jump)."""
         cfg = self.config
         x0, y0, x1, y1 = box
         h, w = y1 - y0, x1 - x0
         R, t = cMo[:3, :3], cMo[:3, 3]
         cos = self.model.face_cosines(cMo)
-        xs = ((np.arange(x0, x1) - K.u0) / K.px)[None, :]  # (1, w)
-        ys = ((np.arange(y0, y1) - K.v0) / K.py)[:, None]  # (h, 1)
+        us = np.arange(x0, x1, dtype=float)[None, :]  # (1, w) [px]
+        vs = np.arange(y0, y1, dtype=float)[:, None]  # (h, 1) [px]
+        xs = (us - K.u0) / K.px
+        ys = (vs - K.v0) / K.py
         face = np.full((h, w), -1, np.int8)
-        tex = np.zeros((h, w), np.float32)
+        best = np.zeros((h, w), np.float32)
         depth = np.zeros((h, w))
-        present = []
+        present: list[int] = []
+        coverage: list[np.ndarray] = []
+        layers: list[np.ndarray] = []
+        grads: list = []
         n = self._n
         for k in np.nonzero(cos > cfg.min_cos)[0]:
             f = self.model.faces[k]
+            # projected quadrilateral and its edge lines n_i . u = c_i, unit n_i pointing inwards
+            cX = self.model.points[list(f.corners)] @ R.T + t
+            if np.any(cX[:, 2] <= 1e-3):
+                continue
+            q = K.project(cX)  # (4, 2) [px]
+            centre = q.mean(axis=0)
+            ramps, normals = [], []
+            for i in range(4):
+                e = q[(i + 1) % 4] - q[i]
+                nrm = np.array([-e[1], e[0]]) / max(float(np.linalg.norm(e)), 1e-9)
+                if nrm @ (centre - q[i]) < 0:
+                    nrm = -nrm
+                d = nrm[0] * (us - q[i, 0]) + nrm[1] * (vs - q[i, 1])  # (h, w) [px]
+                ramps.append(np.clip(0.5 + d, 0.0, 1.0).astype(np.float32))
+                normals.append(nrm)
+            cov = ramps[0] * ramps[1] * ramps[2] * ramps[3]
             nc = R @ self._normal[k]
             ec = self._e[k] + nc @ t
             den = xs * nc[0] + ys * nc[1] + nc[2]
             with np.errstate(divide="ignore", invalid="ignore"):
                 Z = np.where(den < -1e-9, ec / den, -1.0)
+            cov[Z <= 0] = 0.0
+            if not np.any(cov > 0):
+                continue
             coords = []
             for axis in (f.cell_s, f.cell_t):
                 a = R @ axis / float(axis @ axis)
                 c0 = -(t @ a) - float(f.cell_origin @ axis) / float(axis @ axis)
                 coords.append(Z * (xs * a[0] + ys * a[1] + a[2]) + c0)
             s, tt = coords
-            inside = (Z > 0) & (s >= 0) & (s <= 1) & (tt >= 0) & (tt <= 1)
-            if not inside.any():
-                continue
-            sig = cfg.texel_blur * self._footprint(int(k), cMo, K)
+            sig = (
+                cfg.texel_blur * self._footprint(int(k), cMo, K)
+                if texel_sigma is None
+                else float(texel_sigma[k])
+            )
             cell = self._cell(int(k), sig)
-            mx = (s * n - 0.5).astype(np.float32)
-            my = (tt * n - 0.5).astype(np.float32)
+            mx = np.clip(s * n - 0.5, -1.0, n).astype(np.float32)
+            my = np.clip(tt * n - 0.5, -1.0, n).astype(np.float32)
             val = cv2.remap(cell, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            face[inside] = k
-            tex[inside] = val[inside]
-            depth[inside] = Z[inside]
+            val = np.where(cov > 0, val, 0.0).astype(np.float32)
+            if gradients:
+                grads.append(self._gradients(k, cell, mx, my, ramps, normals, xs, ys, Z, K, R, t))
+            sel = cov > best
+            face[sel] = k
+            depth[sel] = Z[sel]
+            best = np.maximum(best, cov)
             present.append(int(k))
-        return _Render(x0, y0, face, tex, depth, present)
+            coverage.append(cov)
+            layers.append(val)
+        face[best < 0.5] = -1
+        return _Render(x0, y0, face, depth, present, coverage, layers, grads)
+
+    def _gradients(
+        self,
+        k: int,
+        cell: np.ndarray,
+        mx: np.ndarray,
+        my: np.ndarray,
+        ramps: list[np.ndarray],
+        normals: list[np.ndarray],
+        xs: np.ndarray,
+        ys: np.ndarray,
+        Z: np.ndarray,
+        K: CameraIntrinsics,
+        R: np.ndarray,
+        t: np.ndarray,
+    ) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]:
+        """(grad_u c_k, grad_u T_k, Z_k) of face ``k`` (see :meth:`render`).
+
+        ``grad c = sum_i n_i 1[0 < 1/2 + d_i < 1] prod_(j != i) clip(1/2 + d_j)``;
+        with ``g = a . (x, y, 1)`` and ``den = n_c . (x, y, 1)``, ``s = e_c g / den + s_0``
+        gives ``ds/du = e_c (a_x den - g n_x) / (px den^2)`` (likewise v, and t)."""
+        f = self.model.faces[k]
+        n = self._n
+        hit = Z > 0
+        gcu = np.zeros(Z.shape, np.float32)
+        gcv = np.zeros(Z.shape, np.float32)
+        for i in range(4):
+            others = np.ones(Z.shape, np.float32)
+            for j in range(4):
+                if j != i:
+                    others = others * ramps[j]
+            slope = ((ramps[i] > 0) & (ramps[i] < 1) & hit) * others
+            gcu += normals[i][0] * slope
+            gcv += normals[i][1] * slope
+        nc = R @ self._normal[k]
+        ec = self._e[k] + nc @ t
+        den = xs * nc[0] + ys * nc[1] + nc[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            inv2 = np.where(hit, ec / (den * den), 0.0)
+        # cell gradients [grey levels per texel], sampled where T is
+        tx = cv2.Sobel(cell, cv2.CV_32F, 1, 0, ksize=3) / 8.0
+        ty = cv2.Sobel(cell, cv2.CV_32F, 0, 1, ksize=3) / 8.0
+        tx = cv2.remap(tx, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        ty = cv2.remap(ty, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
+        gtu = np.zeros(Z.shape)
+        gtv = np.zeros(Z.shape)
+        for axis, gcell in ((f.cell_s, tx), (f.cell_t, ty)):
+            a = R @ axis / float(axis @ axis)
+            g = xs * a[0] + ys * a[1] + a[2]
+            dsdu = n * inv2 * (a[0] * den - g * nc[0]) / K.px  # [texels/px]
+            dsdv = n * inv2 * (a[1] * den - g * nc[1]) / K.py
+            gtu += gcell * dsdu
+            gtv += gcell * dsdv
+        return (gcu, gcv), (gtu.astype(np.float32), gtv.astype(np.float32)), np.where(hit, Z, 0.0)
 
     # ------------------------------------------------------------------ alignment
     def refine(
@@ -227,12 +368,13 @@ class PhotometricAligner:
         cap = box_px / cfg.max_blur_ratio
         levels = sorted({min(s, cap) for s in sigmas}, reverse=True)
         corners = self.model.points
+        texel_sigma = self.texel_sigmas(cMo, K)  # held during the alignment
         for li, sigma in enumerate(levels):
             converged = False
             fine = li == len(levels) - 1
             stop = cfg.stop_px if fine else cfg.coarse_stop_px
             for _ in range(n_it):
-                step = self._step(grey, cMo, K, sigma, compute_step=True)
+                step = self._step(grey, cMo, K, sigma, True, texel_sigma)
                 if step is None:
                     break
                 v, ncc, res, npx = step
@@ -252,7 +394,7 @@ class PhotometricAligner:
                 if float(np.max(np.linalg.norm(a - b, axis=1))) < stop:
                     converged = True
                     break
-        final = self._step(grey, cMo, K, levels[-1], compute_step=False)
+        final = self._step(grey, cMo, K, levels[-1], False, texel_sigma)
         if final is not None:
             last = final[1:]
         return PhotometricResult(cMo, last[0], last[1], last[2], total, converged)
@@ -266,6 +408,79 @@ class PhotometricAligner:
             return float("nan"), float("nan"), 0
         return out[1], out[2], out[3]
 
+    def linearise(
+        self,
+        grey: np.ndarray,
+        cMo: np.ndarray,
+        K: CameraIntrinsics,
+        sigma: float,
+        jacobian: bool = True,
+        box: tuple[int, int, int, int] | None = None,
+        valid: np.ndarray | None = None,
+        coef: np.ndarray | None = None,
+        texel_sigma: np.ndarray | None = None,
+    ) -> Linearisation | None:
+        """Residual ``r = M - I_sigma`` (and its (N, 6) Jacobian ``dr/dv``) at ``cMo``.
+
+        ``box``, ``valid`` and ``coef`` default to the region of interest of ``cMo``, the
+        pixels inside the silhouette and the robust least-squares photometric parameters;
+        passing those of another linearisation evaluates the same residual at another pose
+        (finite differences). None when too few pixels are usable."""
+        cfg = self.config
+        if box is None:
+            box = self.roi(cMo, K, cfg.pad + int(np.ceil(3.0 * sigma)))
+        x0, y0, x1, y1 = box
+        if x1 - x0 < 3 or y1 - y0 < 3:
+            return None
+        rd = self.render(cMo, K, box, gradients=jacobian, texel_sigma=texel_sigma)
+        if not rd.faces:
+            return None
+        img = grey[y0:y1, x0:x1].astype(np.float32)
+        blur = (lambda a: cv2.GaussianBlur(a, (0, 0), sigma)) if sigma > 0.05 else (lambda a: a)
+        Ib = blur(img)
+        basis = np.zeros((y1 - y0, x1 - x0, 2 * len(self.model.faces)), np.float32)
+        cover = np.zeros(img.shape, np.float32)
+        for k, m, tex in zip(rd.faces, rd.coverage, rd.layers):
+            b0 = blur(m)
+            basis[..., 2 * k] = blur(m * tex)
+            basis[..., 2 * k + 1] = b0
+            cover += b0
+        if valid is None:
+            valid = cover > 0.995
+            valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+            valid &= rd.face >= 0
+            valid[[0, -1], :] = False
+            valid[:, [0, -1]] = False
+        npx = int(valid.sum())
+        if npx < cfg.min_pixels:
+            return None
+        cols = sorted({2 * k + j for k in rd.faces for j in (0, 1)})
+        A = basis[valid][:, cols].astype(float)  # (N, 2F) photometric basis
+        y = Ib[valid].astype(float)
+        wts = np.ones(npx)
+        reg = 1e-6 * np.eye(A.shape[1])
+        if coef is None:
+            # photometric parameters by weighted linear least squares (two rounds: robust)
+            for _ in range(2):
+                Aw = A * wts[:, None]
+                c = np.linalg.solve(Aw.T @ A + reg, Aw.T @ y)
+                r = A @ c - y
+                wts = self._weights(r)
+            coef = np.zeros(2 * len(self.model.faces))
+            coef[cols] = c
+        r = basis[valid].astype(float) @ coef - y
+        if coef is not None:
+            wts = self._weights(r)
+        J = self._jacobian(rd, coef, K, blur, valid) if jacobian else None
+        return Linearisation(box, valid, coef, r, wts, J, A, y)
+
+    def _weights(self, r: np.ndarray) -> np.ndarray:
+        """Tukey weights of ``r``: scale ``max(1.4826 MAD, min_sigma)`` about the median."""
+        med = float(np.median(r))
+        s = max(1.4826 * float(np.median(np.abs(r - med))), self.config.min_sigma)
+        z = (r - med) / (TUKEY_C * s)
+        return np.where(np.abs(z) < 1.0, (1.0 - z * z) ** 2, 0.0)
+
     def _step(
         self,
         grey: np.ndarray,
@@ -273,83 +488,71 @@ class PhotometricAligner:
         K: CameraIntrinsics,
         sigma: float,
         compute_step: bool,
+        texel_sigma: np.ndarray | None = None,
     ) -> tuple[np.ndarray, float, float, int] | None:
-        """One variable-projection Gauss-Newton step: (twist (6,), ncc, rms, pixels)."""
-        cfg = self.config
-        pad = cfg.pad + int(np.ceil(3.0 * sigma))
-        box = self.roi(cMo, K, pad)
-        x0, y0, x1, y1 = box
-        if x1 - x0 < 3 or y1 - y0 < 3:
+        """One variable-projection Gauss-Newton step: (twist (6,), ncc, rms, pixels).
+
+        ``v = -(J_p^T W J_p)^-1 J_p^T W r`` with ``J_p = J - A (A^T W A)^-1 A^T W J``
+        (Kaufman's variable projection: the part of J the photometric parameters absorb
+        removed), A the photometric basis."""
+        lin = self.linearise(grey, cMo, K, sigma, compute_step, texel_sigma=texel_sigma)
+        if lin is None:
             return None
-        rd = self.render(cMo, K, box)
-        if not rd.faces:
-            return None
-        img = grey[y0:y1, x0:x1].astype(np.float32)
-        blur = (lambda a: cv2.GaussianBlur(a, (0, 0), sigma)) if sigma > 0.05 else (lambda a: a)
-        Ib = blur(img)
-        basis = []
-        cover = np.zeros(img.shape, np.float32)
-        for k in rd.faces:
-            m = (rd.face == k).astype(np.float32)
-            b0 = blur(m)
-            basis.append((blur(m * rd.tex), b0))
-            cover += b0
-        valid = cover > 0.995
-        valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-        valid &= rd.face >= 0
-        valid[[0, -1], :] = False
-        valid[:, [0, -1]] = False
-        npx = int(valid.sum())
-        if npx < cfg.min_pixels:
-            return None
-        # photometric parameters by weighted linear least squares (two rounds: robust)
-        A = np.stack([b for pair in basis for b in pair], axis=-1)[valid]  # (N, 2F)
-        y = Ib[valid]
-        wts = np.ones(npx)
-        for _ in range(2):
-            Aw = A * wts[:, None]
-            coef = np.linalg.solve(Aw.T @ A + 1e-6 * np.eye(A.shape[1]), Aw.T @ y)
-            r = A @ coef - y
-            med = float(np.median(r))
-            s = max(1.4826 * float(np.median(np.abs(r - med))), cfg.min_sigma)
-            z = (r - med) / (TUKEY_C * s)
-            wts = np.where(np.abs(z) < 1.0, (1.0 - z * z) ** 2, 0.0)
-        Mfull = np.tensordot(np.stack([b for pair in basis for b in pair], axis=-1), coef, 1)
-        Mfull = Mfull.astype(np.float32)
-        m_v = Mfull[valid]
+        r, wts, npx = lin.r, lin.weights, len(lin.r)
         rms = float(np.sqrt(np.sum(wts * r * r) / max(float(wts.sum()), 1e-9)))
-        mc, yc = m_v - m_v.mean(), y - y.mean()
+        m_v = r + lin.y
+        mc, yc = m_v - m_v.mean(), lin.y - lin.y.mean()
         ncc = float(mc @ yc / max(np.sqrt((mc @ mc) * (yc @ yc)), 1e-9))
-        if not compute_step:
+        if lin.J is None:
             return np.zeros(6), ncc, rms, npx
-        gx = (
-            cv2.Sobel(Mfull, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-            + cv2.Sobel(Ib, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-        )
-        gy = (
-            cv2.Sobel(Mfull, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-            + cv2.Sobel(Ib, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-        )
-        gu = 0.5 * gx[valid].astype(float)
-        gv = 0.5 * gy[valid].astype(float)
-        iz = 1.0 / rd.depth[valid]
-        vy, vx = np.nonzero(valid)
-        x = (vx + x0 - K.u0) / K.px
-        yy = (vy + y0 - K.v0) / K.py
-        px, py = K.px, K.py
-        J = np.empty((npx, 6))
-        # J = -(gu L_u[0] + gv L_u[1]),  L_u = diag(px, py) L_x
-        J[:, 0] = -(gu * (-px * iz))
-        J[:, 1] = -(gv * (-py * iz))
-        J[:, 2] = -(gu * px * x * iz + gv * py * yy * iz)
-        J[:, 3] = -(gu * px * x * yy + gv * py * (1.0 + yy * yy))
-        J[:, 4] = -(gu * (-px * (1.0 + x * x)) + gv * (-py * x * yy))
-        J[:, 5] = -(gu * px * yy + gv * (-py * x))
+        A = lin.A
+        Aw = A * wts[:, None]
+        J = lin.J - A @ np.linalg.solve(Aw.T @ A + 1e-6 * np.eye(A.shape[1]), Aw.T @ lin.J)
         JW = J * wts[:, None]
-        H = JW.T @ J + 1e-9 * np.eye(6)
+        H = JW.T @ J
+        H = H + 1e-9 * np.eye(6)
         g = JW.T @ r
         try:
             v = -np.linalg.solve(H, g)
         except np.linalg.LinAlgError:
             return None
         return v, ncc, rms, npx
+
+    def _jacobian(
+        self,
+        rd: _Render,
+        coef: np.ndarray,
+        K: CameraIntrinsics,
+        blur,
+        valid: np.ndarray,
+    ) -> np.ndarray:
+        """(N, 6) derivative of the model ``M = G_sigma * sum_k c_k (a_k T_k + b_k)`` at the
+        ``valid`` pixels w.r.t. the camera twist v (``cMo <- exp(v)^-1 cMo``).
+
+        The face k's appearance at a fixed pixel changes as the face moves under it by the
+        point flow ``du = L_u(Z_k(u)) v``:
+
+            dM/dv = -G_sigma * sum_k (grad_u [c_k (a_k T_k + b_k)]) L_u(Z_k),
+
+        with ``grad_u [c (a T + b)] = (a T + b) grad c + a c grad T`` (:meth:`_gradients`);
+        the blur is applied after the product (the flow varies over the blur support)."""
+        h, w = rd.face.shape
+        xs = ((np.arange(rd.x0, rd.x0 + w) - K.u0) / K.px)[None, :]
+        ys = ((np.arange(rd.y0, rd.y0 + h) - K.v0) / K.py)[:, None]
+        px, py = K.px, K.py
+        D = np.zeros((6, h, w))
+        for k, c, tex, (gc, gt, Z) in zip(rd.faces, rd.coverage, rd.layers, rd.grads):
+            a_k, b_k = coef[2 * k], coef[2 * k + 1]
+            app = a_k * tex + b_k
+            gu = app * gc[0] + a_k * c * gt[0]
+            gv = app * gc[1] + a_k * c * gt[1]
+            with np.errstate(divide="ignore"):
+                iz = np.where(Z > 0, 1.0 / np.where(Z > 0, Z, 1.0), 0.0)
+            # -(gu L_u[0] + gv L_u[1]),  L_u = diag(px, py) L_x (perception.vvs)
+            D[0] -= gu * (-px * iz)
+            D[1] -= gv * (-py * iz)
+            D[2] -= gu * px * xs * iz + gv * py * ys * iz
+            D[3] -= gu * px * xs * ys + gv * py * (1.0 + ys * ys)
+            D[4] -= gu * (-px * (1.0 + xs * xs)) + gv * (-py * xs * ys)
+            D[5] -= gu * px * ys + gv * (-py * xs)
+        return np.stack([blur(D[j].astype(np.float32))[valid] for j in range(6)], axis=1)
