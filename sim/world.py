@@ -10,8 +10,9 @@ of an exposure at ``stamp`` becomes available ``latency`` seconds later. At an e
 only records the scene state (joint positions, mocap poses); the image is rendered from that
 record when somebody asks for it, so frames nobody reads cost nothing.
 
-Randomisation (seeded, :class:`WorldConfig`): the box pose on the table, the robot's start pose,
-the light level (a factor on the lights' diffuse colour) and the person's path.
+Randomisation (seeded, :class:`WorldConfig`): the box pose on the table, the robot's start pose
+(by default 0.4-0.8 m from the box and up to 30 deg off facing it, issue #8), the light level (a
+factor on the lights' diffuse colour) and the person's path.
 
 Callers that import this module must have called
 :func:`pepper_task.gl.configure_headless_gl` before ``mujoco`` is first imported (the CLI and
@@ -51,6 +52,9 @@ INTRINSICS: dict[str, CameraIntrinsics] = {
 }
 
 
+ROBOT_PLACEMENTS = ("relative", "absolute")
+
+
 class SimError(PepperTaskError):
     """The simulation cannot do what was asked (bad model, unstable physics)."""
 
@@ -77,12 +81,24 @@ class WorldConfig:
     physics_dt: float = 0.002  # [s] fixed physics step
     control_dt: float = 0.05  # [s] control period: the thesis's 20 Hz loop
     randomize: bool = True  # False: the nominal box/robot/light/person below
-    # box centre on the table, relative to the table centre [m]; yaw [rad]
-    box_x_range: tuple[float, float] = (-0.30, -0.22)
+    # box centre on the table, relative to the table centre [m]; yaw [rad]. The table's near
+    # edge is at x -0.40: the box stands 5-9 cm in from it (issue #8: position and yaw on the
+    # table). With these ranges the base, where it grasps (servo.config.SIM_CDMO), keeps clear
+    # of the table legs and the left arm of the table (tests/sim/test_sim_table_clearance.py).
+    box_x_range: tuple[float, float] = (-0.35, -0.31)
     box_y_range: tuple[float, float] = (-0.25, 0.10)
     box_yaw_range: tuple[float, float] = (-0.5, 0.5)
-    box_nominal: tuple[float, float, float] = (-0.26, -0.10, 0.0)  # (x, y, yaw) without randomize
-    # robot start pose in the world (x [m], y [m], yaw [rad]); the table centre is at x 1.05
+    box_nominal: tuple[float, float, float] = (-0.33, -0.10, 0.0)  # (x, y, yaw) without randomize
+    # robot start pose. Default (issue #8): relative to the box, ``robot_distance_range`` [m]
+    # from the box centre, standing at ``robot_bearing_range`` [rad] around it (0: straight in
+    # front of the table, on the -x side), heading ``robot_heading_range`` [rad] off the line
+    # of sight to the box (0: facing it). ``robot_placement = "absolute"`` uses the world-frame
+    # ranges ``robot_x_range``, ``robot_y_range``, ``robot_yaw_range`` instead.
+    robot_placement: str = "relative"  # "relative" (to the box) or "absolute"
+    robot_distance_range: tuple[float, float] = (0.4, 0.8)  # [m] issue #8
+    robot_bearing_range: tuple[float, float] = (-0.35, 0.35)  # [rad] ours (+-20 deg)
+    robot_heading_range: tuple[float, float] = (-math.radians(30.0), math.radians(30.0))  # #8
+    # absolute start pose in the world (x [m], y [m], yaw [rad]); the table centre is at x 1.05
     robot_x_range: tuple[float, float] = (-0.20, 0.10)
     robot_y_range: tuple[float, float] = (-0.25, 0.25)
     robot_yaw_range: tuple[float, float] = (-0.25, 0.25)
@@ -115,6 +131,9 @@ class WorldConfig:
             "robot_x_range",
             "robot_y_range",
             "robot_yaw_range",
+            "robot_distance_range",
+            "robot_bearing_range",
+            "robot_heading_range",
             "light_range",
             "depth_range",
         ):
@@ -123,6 +142,12 @@ class WorldConfig:
                 raise ConfigError(f"{name}: lower bound {lo} above upper bound {hi}")
         if self.light_range[0] <= 0 or self.light_nominal <= 0:
             raise ConfigError("light factors must be > 0")
+        if self.robot_placement not in ROBOT_PLACEMENTS:
+            raise ConfigError(
+                f"robot_placement must be one of {ROBOT_PLACEMENTS}, got {self.robot_placement!r}"
+            )
+        if self.robot_distance_range[0] <= 0:
+            raise ConfigError(f"robot_distance_range must be > 0, got {self.robot_distance_range}")
 
 
 @dataclass(frozen=True)
@@ -226,10 +251,18 @@ class World:
         table = self.model.body("table").pos
         if c.randomize:
             bx, by, byaw = u(*c.box_x_range), u(*c.box_y_range), u(*c.box_yaw_range)
-            rx, ry, ryaw = u(*c.robot_x_range), u(*c.robot_y_range), u(*c.robot_yaw_range)
+            bx, by = float(table[0] + bx), float(table[1] + by)
+            if c.robot_placement == "relative":
+                dist, bearing = u(*c.robot_distance_range), u(*c.robot_bearing_range)
+                heading = u(*c.robot_heading_range)
+                rx, ry = bx - dist * math.cos(bearing), by - dist * math.sin(bearing)
+                ryaw = bearing + heading  # the line of sight to the box is at yaw = bearing
+            else:
+                rx, ry, ryaw = u(*c.robot_x_range), u(*c.robot_y_range), u(*c.robot_yaw_range)
             light = u(*c.light_range)
         else:
             bx, by, byaw = c.box_nominal
+            bx, by = float(table[0] + bx), float(table[1] + by)
             rx, ry, ryaw = c.robot_nominal
             light = c.light_nominal
         kind = c.person
@@ -238,7 +271,7 @@ class World:
         person_rng = np.random.default_rng([c.seed, 7])
         path = scripted_path(kind, person_rng, start_time=c.person_start_time)
         return EpisodeDraw(
-            (float(table[0] + bx), float(table[1] + by), float(byaw)),
+            (bx, by, float(byaw)),
             (float(rx), float(ry), float(ryaw)),
             float(light),
             path,

@@ -72,9 +72,6 @@ CONFIGS: dict[str, ServoDofs] = {
     "pbvs6": ServoDofs.ARM_BASE_YAW,
     "pbvs8": ServoDofs.ARM_BASE,
 }
-#: Box y range on the table [m] (the world's default reaches +0.10): with the box beyond
-#: y = 0 the base, at the ``cdMo`` placement, touches the table leg at y = +0.45 m.
-BOX_Y_RANGE = (-0.25, 0.0)
 FINAL_T = 0.001  # [m] convergence threshold
 FINAL_R = math.radians(1.0)  # [rad]
 #: The law's own stop thresholds, a bit inside the 1 mm / 1 deg the truth is judged by: its
@@ -116,8 +113,11 @@ class Episode:
 
         self.servo_config = servo
         head = dict(servo.head_posture)
+        # the world's box ranges; the start pose in the old absolute region (near the origin,
+        # facing the table), where the box is in the bottom camera's view with the servo's head
+        # posture (the base servo's start; hand trials teleport the base anyway)
         self.world = World(
-            WorldConfig(seed=seed, person="absent", initial_joints=head, box_y_range=BOX_Y_RANGE)
+            WorldConfig(seed=seed, person="absent", initial_joints=head, robot_placement="absolute")
         )
         self.robot = SimRobot(self.world)
         self.truth = GroundTruth(self.world)

@@ -242,7 +242,9 @@
                         <joint name="RWristYaw" class="wrist" axis="1 0 0" range="-1.82387 1.82387"/>
                         <site name="r_wrist"/>
                         <site name="r_gripper" pos="0.07 0 -0.01802319018"/>
-                        <geom class="visual" type="capsule" size="0.027" fromto="-0.02 0 0.005 0.012 0 0.012"
+                        <!-- wrist cuff: its top (z 0.029) stays below the roundel plate (top z 0.032), so
+                             it never covers a roundel when the plate faces the camera -->
+                        <geom class="visual" type="capsule" size="0.027" fromto="-0.02 0 0.0 0.008 0 0.002"
                               material="pepper_grey"/>
                         <!-- palm: x 0.02..0.10, y +-0.032, z 0.006..0.030 (underside faces -z) -->
                         <geom name="r_palm" class="collision" type="box" size="0.04 0.032 0.012"
@@ -332,7 +334,9 @@
                         <joint name="LWristYaw" class="wrist" axis="1 0 0" range="-1.82387 1.82387"/>
                         <site name="l_wrist"/>
                         <site name="l_gripper" pos="0.07 0 -0.01802319018"/>
-                        <geom class="visual" type="capsule" size="0.027" fromto="-0.02 0 0.005 0.012 0 0.012"
+                        <!-- wrist cuff: its top (z 0.029) stays below the roundel plate (top z 0.032), so
+                             it never covers a roundel when the plate faces the camera -->
+                        <geom class="visual" type="capsule" size="0.027" fromto="-0.02 0 0.0 0.008 0 0.002"
                               material="pepper_grey"/>
                         <geom name="l_palm" class="collision" type="box" size="0.04 0.032 0.012"
                               pos="0.06 0 0.018" group="2" material="pepper_white" rgba="0.92 0.92 0.90 1"/>
@@ -416,7 +420,10 @@
     <position name="LHand" joint="LHand" class="hand"/>
   </actuator>
 
-  <!-- home: NAOqi-like rest posture (arms down, hands open), base at the origin.
+  <!-- home: NAOqi-like rest posture (arms down, hands open), base at the origin. The left arm
+       (unused by the task) hangs 16 deg behind the vertical and close to the body (LShoulderPitch
+       1.85, LShoulderRoll 0.10), so it stays behind the table edge when the robot stands turned
+       at the grasp placement (tests/sim/test_sim_table_clearance.py).
        qpos order: base_x base_y base_yaw KneePitch HipPitch HipRoll HeadYaw HeadPitch
        RShoulderPitch RShoulderRoll RElbowYaw RElbowRoll RWristYaw RHand RFinger11 RFinger12
        RFinger21 RFinger22 RThumb1 LShoulderPitch LShoulderRoll LElbowYaw LElbowRoll LWristYaw
@@ -425,7 +432,7 @@
     <key name="home"
          qpos="0 0 0  0 0 0  0 0
                1.56 -0.14 1.22 0.15 0  1 -0.3 -0.3 -0.3 -0.3 -0.6
-               1.56 0.14 -1.22 -0.15 0  1 -0.3 -0.3 -0.3 -0.3 -0.6"
-         ctrl="0 0 0  0 0 0  0 0  1.56 -0.14 1.22 0.15 0 1  1.56 0.14 -1.22 -0.15 0 1"/>
+               1.85 0.10 -1.22 -0.15 0  1 -0.3 -0.3 -0.3 -0.3 -0.6"
+         ctrl="0 0 0  0 0 0  0 0  1.56 -0.14 1.22 0.15 0 1  1.85 0.10 -1.22 -0.15 0 1"/>
   </keyframe>
 </mujoco>

@@ -55,14 +55,21 @@
            castshadow="false"/>
     <geom name="floor" class="world" type="plane" size="0 0 0.05" material="floor"/>
 
-    <!-- table: 0.80 (x) x 1.00 (y) m top, 0.04 m thick, top surface at z = 0.70 m -->
+    <!-- table: 0.80 (x) x 1.60 (y) m top, 0.04 m thick, top surface at z = 0.70 m; legs at the
+         corners (5 cm in). 1.60 m wide so that the base (0.22 m radius), standing where it grasps
+         a box anywhere in WorldConfig's box ranges, keeps >= 5 cm from every leg; under the top the
+         base fits (its top is 0.31 m high) -->
     <body name="table" pos="1.05 0 0">
-      <geom name="table_top" class="world" type="box" size="0.4 0.5 0.02" pos="0 0 0.68"
+      <geom name="table_top" class="world" type="box" size="0.4 0.8 0.02" pos="0 0 0.68"
             material="table_top"/>
-      <geom class="world" type="box" size="0.025 0.025 0.33" pos="0.35 0.45 0.33" material="table_leg"/>
-      <geom class="world" type="box" size="0.025 0.025 0.33" pos="0.35 -0.45 0.33" material="table_leg"/>
-      <geom class="world" type="box" size="0.025 0.025 0.33" pos="-0.35 0.45 0.33" material="table_leg"/>
-      <geom class="world" type="box" size="0.025 0.025 0.33" pos="-0.35 -0.45 0.33" material="table_leg"/>
+      <geom name="table_leg_fl" class="world" type="box" size="0.025 0.025 0.33" pos="0.35 0.75 0.33"
+            material="table_leg"/>
+      <geom name="table_leg_fr" class="world" type="box" size="0.025 0.025 0.33" pos="0.35 -0.75 0.33"
+            material="table_leg"/>
+      <geom name="table_leg_nl" class="world" type="box" size="0.025 0.025 0.33" pos="-0.35 0.75 0.33"
+            material="table_leg"/>
+      <geom name="table_leg_nr" class="world" type="box" size="0.025 0.025 0.33" pos="-0.35 -0.75 0.33"
+            material="table_leg"/>
       <site name="table_top" pos="0 0 0.70"/>
     </body>
 

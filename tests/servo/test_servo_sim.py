@@ -84,15 +84,15 @@ def test_hand_pbvs_in_sim_converges_and_grasps(seed: int) -> None:
 
 @pytest.mark.slow
 def test_hand_pbvs_in_sim_converges_from_twenty_starts() -> None:
-    ok = 0
+    failed = []
     for seed in range(200, 220):
         trial = bench.TrialConfig(seed=seed, dofs=ServoDofs.ARM_BASE_YAW, time_limit=15.0)
         r = bench.run_hand_trial(trial)
-        ok += bool(r["converged"] and r["time_to_1mm_1deg_s"] < 8.0)
-    # measured 18/20: in the other two the robot, standing at the cdMo placement with its
-    # base under the table edge, touches the table (left hand / base) and is pushed out of
-    # the arm's reach (a world geometry limit, reported)
-    assert ok >= 18
+        if not (r["converged"] and r["time_to_1mm_1deg_s"] < 8.0 and r["grasp"]["success"]):
+            failed.append((seed, r["final_t_m"], r["final_r_deg"], r["time_to_1mm_1deg_s"]))
+    # measured 20/20 (1 mm / 1 deg in 3.85-4.80 s, all grasped) since the table fix: the robot
+    # at the cdMo placement no longer touches the table (tests/sim/test_sim_table_clearance.py)
+    assert failed == []
 
 
 def test_base_pbvs_in_sim_reaches_cdmo_from_half_a_metre() -> None:

@@ -77,3 +77,21 @@ def test_box_and_light_randomisation_within_ranges():
         # standing on the table, upright
         assert gt.box_height_above_table() == pytest.approx(0.0, abs=2e-4)
         np.testing.assert_allclose(gt.wMo[:3, 2], [0, 0, 1], atol=1e-9)
+
+
+def test_absolute_start_pose_ranges_and_bad_placement_rejected():
+    from pepper_task.errors import ConfigError
+
+    cfg = WorldConfig(robot_placement="absolute")
+    for seed in range(6):
+        world = World(WorldConfig(seed=seed, person="absent", robot_placement="absolute"))
+        x, y, yaw = world.episode.robot_xyyaw
+        assert cfg.robot_x_range[0] <= x <= cfg.robot_x_range[1]
+        assert cfg.robot_y_range[0] <= y <= cfg.robot_y_range[1]
+        assert cfg.robot_yaw_range[0] <= yaw <= cfg.robot_yaw_range[1]
+        np.testing.assert_allclose(world.data.qpos[:3], [x, y, yaw], atol=1e-12)
+        world.close()
+    with pytest.raises(ConfigError, match="robot_placement"):
+        WorldConfig(robot_placement="nearby")
+    with pytest.raises(ConfigError, match="robot_distance_range"):
+        WorldConfig(robot_distance_range=(0.0, 0.5))
