@@ -34,7 +34,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: setup
-	$(BIN)/pepper-task sim-check --out $(OUT)
+	$(BIN)/pepper-task run --seed $(SEED) --out $(OUT)
 
 sim-check: setup
 	$(BIN)/pepper-task sim-check --out out/sim-check

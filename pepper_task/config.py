@@ -17,15 +17,22 @@ per-joint settings keyed by joint name, or a nested section), validate in
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 import sys
 import typing
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
 
 from pepper_task.errors import ConfigError
+from servo.config import TUNED_BASE_GAIN, TUNED_HAND_GAIN, ServoConfig
+
+if TYPE_CHECKING:
+    from sim.world import WorldConfig
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -53,6 +60,16 @@ def _type_name(value: object) -> str:
 def _convert(value: object, hint: Any, path: str) -> object:
     """Check ``value`` against the type ``hint`` and convert it (int -> float, list -> tuple)."""
     origin = typing.get_origin(hint)
+    if hint is ServoConfig:
+        if not isinstance(value, Mapping):
+            raise ConfigError(
+                f"config: {path}: expected a table, got {value!r} ({_type_name(value)})"
+            )
+        merged = _deep_merge(_to_plain(mission_servo_defaults()), value)  # type: ignore[arg-type]
+        try:
+            return ServoConfig.from_mapping(merged)
+        except ConfigError as exc:
+            raise ConfigError(f"config: {exc}") from None
     if isinstance(hint, type) and issubclass(hint, ConfigSection):
         if not isinstance(value, Mapping):
             raise ConfigError(
@@ -107,6 +124,16 @@ def _convert(value: object, hint: Any, path: str) -> object:
 def _to_plain(value: object) -> object:
     if isinstance(value, ConfigSection):
         return value.to_dict()
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, enum.Enum):
+        return value.value
+    if (
+        isinstance(value, tuple)
+        and value
+        and all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[0], str) for v in value)
+    ):
+        return {k: _to_plain(v) for k, v in value}  # (name, value) pairs: a table
     if isinstance(value, tuple):
         return [_to_plain(v) for v in value]
     if isinstance(value, Mapping):
@@ -241,74 +268,170 @@ class TreeConfig(ConfigSection):
 
 
 # --------------------------------------------------------------------------------------------
-# servo
+# servo: servo.config.ServoConfig, with the gains tuned in the MuJoCo world
 # --------------------------------------------------------------------------------------------
 
 
+def mission_servo_defaults() -> ServoConfig:
+    """The mission's servo configuration: :class:`servo.config.ServoConfig` with the gains
+    measured by ``pepper-task bench servo`` in the MuJoCo world (``TUNED_HAND_GAIN``,
+    ``TUNED_BASE_GAIN``): the thesis's gains (sections 3.1 and 7.2) need 30 s and more for
+    the arm (table 7.1) and ~150 s for the base from 0.5 m.
+    """
+    base = ServoConfig()
+    return dataclasses.replace(
+        base,
+        hand=dataclasses.replace(base.hand, gain=TUNED_HAND_GAIN),
+        base=dataclasses.replace(base.base, gain=TUNED_BASE_GAIN),
+    )
+
+
+def _deep_merge(base: Mapping[str, object], over: Mapping[str, object]) -> dict[str, object]:
+    """``base`` with the keys of ``over`` replaced, tables merged recursively."""
+    out: dict[str, object] = dict(base)
+    for key, value in over.items():
+        old = out.get(key)
+        if isinstance(old, Mapping) and isinstance(value, Mapping):
+            out[key] = _deep_merge(old, value)
+        else:
+            out[key] = value
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# world: the seeded randomisation of an episode (sim.world.WorldConfig)
+# --------------------------------------------------------------------------------------------
+
+#: Person path kinds of the default randomisation: every scripted kind but "absent"
+#: (sim/person.py SCENARIOS; "absent" is a failure-injection scenario).
+DEFAULT_PERSON_KINDS: tuple[str, ...] = (
+    "straight",
+    "turning",
+    "stopping",
+    "leave_and_return",
+    "static",
+)
+
+
+def _range_ok(value: tuple[float, float]) -> bool:
+    return all(math.isfinite(v) for v in value) and value[0] <= value[1]
+
+
 @dataclass(frozen=True)
-class AdaptiveGain(ConfigSection):
-    """ViSP's adaptive gain (thesis eq. 3.5).
+class WorldSection(ConfigSection):
+    """Randomisation of the episode, mapped onto :class:`sim.world.WorldConfig`.
 
-    .. math:: \\lambda(\\|e\\|) = (\\lambda_0 - \\lambda_\\infty)
-              e^{-\\lambda'_0 \\|e\\| / (\\lambda_0 - \\lambda_\\infty)} + \\lambda_\\infty
-
-    Defaults: the final 6-DOF servo, lambda_0 = 0.02, lambda_inf = 0.07, lambda'_0 = 3
-    (sections 3.1 and 8.1).
+    The box is drawn on the table (ranges relative to the table centre, as
+    ``WorldConfig``); the robot's start pose is drawn RELATIVE to the box: its base centre
+    ``d`` metres from the box centre, on the side of the table the robot comes from
+    (``approach``: direction from the box to the robot, 0 = straight in front of the table,
+    world -x), turned so that the box lies ``bearing`` off its heading (0 = straight ahead,
+    positive = to the left). The thesis starts the base servo about 50 cm from the box
+    (section 7.2). ``calibration_scale`` scales the controller's model error
+    (:meth:`servo.kinematics.CalibrationError.sample`; 0 = exact model).
     """
 
-    lambda_0: float = 0.02  # gain at ||e|| = 0
-    lambda_inf: float = 0.07  # gain as ||e|| -> infinity
-    lambda_slope: float = 3.0  # lambda'_0, slope at ||e|| = 0
+    randomize: bool = True  # false: the nominal episode of sim.world.WorldConfig
+    box_x_range: tuple[float, float] = (-0.35, -0.31)  # [m] box centre - table centre, x
+    box_y_range: tuple[float, float] = (-0.25, 0.10)  # [m] idem, y
+    box_yaw_range: tuple[float, float] = (-0.5, 0.5)  # [rad] box yaw
+    robot_distance_range: tuple[float, float] = (0.4, 0.8)  # [m] base centre to box centre
+    robot_approach_range_deg: tuple[float, float] = (-20.0, 20.0)  # [deg] box -> robot, from -x
+    robot_bearing_range_deg: tuple[float, float] = (-30.0, 30.0)  # [deg] box off the heading
+    light_range: tuple[float, float] = (0.5, 1.5)  # factor on the lights' diffuse colour
+    person_kinds: tuple[str, ...] = DEFAULT_PERSON_KINDS  # one is drawn per seed
+    person_start_time: float = 0.0  # [s] when the person starts walking
+    calibration_scale: float = 1.0  # CalibrationError.sample scale (1: ~1 deg, ~1 cm)
 
     def __post_init__(self) -> None:
-        for name in ("lambda_0", "lambda_inf", "lambda_slope"):
+        from sim.person import SCENARIOS
+
+        for name in (
+            "box_x_range",
+            "box_y_range",
+            "box_yaw_range",
+            "robot_distance_range",
+            "robot_approach_range_deg",
+            "robot_bearing_range_deg",
+            "light_range",
+        ):
             value = getattr(self, name)
-            require(_positive(value), name, f"must be > 0, got {value}")
-
-
-def _base_gain() -> AdaptiveGain:
-    # thesis 7.2: lambda_0 = 0.02, lambda_inf = 0.03, lambda'_0 = 3 "for the base task"
-    return AdaptiveGain(lambda_0=0.02, lambda_inf=0.03, lambda_slope=3.0)
-
-
-@dataclass(frozen=True)
-class ServoTaskConfig(ConfigSection):
-    """One PBVS task: its gain and its stop thresholds."""
-
-    gain: AdaptiveGain = field(default_factory=AdaptiveGain)
-    stop_translation: float = 0.001  # [m] thesis table 7.1: 1 mm
-    stop_rotation_deg: float = 1.0  # [deg] thesis table 7.1: 1 deg
-
-    def __post_init__(self) -> None:
+            require(_range_ok(value), name, f"need finite lower <= upper, got {list(value)}")
+        require(self.robot_distance_range[0] > 0.0, "robot_distance_range", "must be > 0 m")
+        require(self.light_range[0] > 0.0, "light_range", "light factors must be > 0")
+        require(len(self.person_kinds) > 0, "person_kinds", "need at least one kind")
+        for kind in self.person_kinds:
+            require(
+                kind in SCENARIOS,
+                "person_kinds",
+                f"unknown kind {kind!r} (known: {', '.join(SCENARIOS)})",
+            )
         require(
-            _positive(self.stop_translation),
-            "stop_translation",
-            f"must be > 0 m, got {self.stop_translation}",
+            math.isfinite(self.person_start_time) and self.person_start_time >= 0.0,
+            "person_start_time",
+            f"must be >= 0 s, got {self.person_start_time}",
         )
         require(
-            _positive(self.stop_rotation_deg),
-            "stop_rotation_deg",
-            f"must be > 0 deg, got {self.stop_rotation_deg}",
+            math.isfinite(self.calibration_scale) and self.calibration_scale >= 0.0,
+            "calibration_scale",
+            f"must be >= 0, got {self.calibration_scale}",
         )
 
-    @property
-    def stop_rotation(self) -> float:
-        """Rotation stop threshold [rad]."""
-        return math.radians(self.stop_rotation_deg)
+    def person_kind(self, seed: int) -> str:
+        """The person path kind of episode ``seed`` (seeded draw from ``person_kinds``)."""
+        rng = np.random.default_rng([seed, 17])
+        return str(self.person_kinds[int(rng.integers(len(self.person_kinds)))])
 
+    def world_config(self, seed: int, **overrides: object) -> WorldConfig:
+        """The :class:`sim.world.WorldConfig` of episode ``seed`` (box, light, person, and
+        the robot's start pose relative to the box where ``WorldConfig`` draws it; else
+        :meth:`robot_start` places the robot once the box is placed,
+        :func:`pepper_task.run_cmd.make_world`)."""
+        from sim.world import WorldConfig
 
-def _base_task() -> ServoTaskConfig:
-    # The thesis gives no stop thresholds for the base servo: 1 cm / 2 deg is enough for the
-    # box to be in reach of the arm (its hand servo then corrects to 1 mm / 1 deg).
-    return ServoTaskConfig(gain=_base_gain(), stop_translation=0.01, stop_rotation_deg=2.0)
+        kwargs: dict[str, Any] = {
+            "seed": seed,
+            "randomize": self.randomize,
+            "box_x_range": self.box_x_range,
+            "box_y_range": self.box_y_range,
+            "box_yaw_range": self.box_yaw_range,
+            "light_range": self.light_range,
+            "person": self.person_kind(seed),
+            "person_start_time": self.person_start_time,
+        }
+        known = {f.name for f in dataclasses.fields(WorldConfig)}
+        if "robot_placement" in known:  # the world draws the start pose relative to the box
+            lo, hi = self.robot_bearing_range_deg
+            kwargs.update(
+                robot_placement="relative",
+                robot_distance_range=self.robot_distance_range,
+                robot_bearing_range=tuple(math.radians(v) for v in self.robot_approach_range_deg),
+                # WorldConfig: yaw = line of sight + heading, so the box is -heading off it
+                robot_heading_range=(math.radians(-hi), math.radians(-lo)),
+            )
+        kwargs.update(overrides)
+        return WorldConfig(**{k: v for k, v in kwargs.items() if k in known})
 
+    def robot_start(self, seed: int, box_xyyaw: tuple[float, float, float]) -> dict[str, float]:
+        r"""Base joints (base_x [m], base_y [m], base_yaw [rad]) of the start pose.
 
-@dataclass(frozen=True)
-class ServoConfig(ConfigSection):
-    """The two PBVS tasks: the base (stage 2) and the hand (stage 4)."""
+        .. math:: p_r = p_o - d\,(\cos a, \sin a),\quad
+                  \psi_r = \operatorname{atan2}(p_o - p_r) - \beta
 
-    base: ServoTaskConfig = field(default_factory=_base_task)
-    hand: ServoTaskConfig = field(default_factory=ServoTaskConfig)
+        with ``d``, ``a`` (approach) and ``beta`` (bearing) drawn uniformly.
+        """
+        rng = np.random.default_rng([seed, 13])
+        d = float(rng.uniform(*self.robot_distance_range))
+        a = math.radians(float(rng.uniform(*self.robot_approach_range_deg)))
+        beta = math.radians(float(rng.uniform(*self.robot_bearing_range_deg)))
+        if not self.randomize:
+            d = 0.5 * sum(self.robot_distance_range)
+            a = math.radians(0.5 * sum(self.robot_approach_range_deg))
+            beta = math.radians(0.5 * sum(self.robot_bearing_range_deg))
+        bx, by, _ = box_xyyaw
+        x, y = bx - d * math.cos(a), by - d * math.sin(a)
+        yaw = math.atan2(by - y, bx - x) - beta
+        return {"base_x": x, "base_y": y, "base_yaw": (yaw + math.pi) % (2 * math.pi) - math.pi}
 
 
 # --------------------------------------------------------------------------------------------
@@ -322,7 +445,8 @@ class Config(ConfigSection):
 
     mission: MissionConfig = field(default_factory=MissionConfig)
     tree: TreeConfig = field(default_factory=TreeConfig)
-    servo: ServoConfig = field(default_factory=ServoConfig)
+    servo: ServoConfig = field(default_factory=mission_servo_defaults)
+    world: WorldSection = field(default_factory=WorldSection)
 
 
 def parse_config(text: str, source: str = "<string>") -> Config:

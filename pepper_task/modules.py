@@ -104,6 +104,125 @@ class BoxTrackerAdapter:
         self.tracker.reset()  # type: ignore[attr-defined]
 
 
+@dataclass(frozen=True)
+class AnchoredBoxObservation:
+    """The box pose predicted from its odometry-frame anchor (contract ``BoxObservation``)."""
+
+    status: str
+    cMo: np.ndarray | None
+    quality: float
+    reason: str = ""
+
+
+class AnchoredBoxTracker:
+    r"""Stage 4: the box stands still on the table while the hand comes down onto it.
+
+    The hand occludes the box as it approaches, and the model-based tracker's estimate
+    degrades (quality 0.95 -> 0.6, errors up to 4 cm / 14 deg in the MuJoCo world, seed 0).
+    The box does not move, so its pose is anchored in the odometry frame from the frames
+    the tracker trusts (quality >= ``anchor_quality``) and predicted through the robot's
+    own motion for the others:
+
+    .. math:: {}^{odom}M_o = {}^{odom}M_c(t_k)\,{}^{c}M_o(t_k),\qquad
+              {}^{c}\hat M_o(t) = {}^{odom}M_c(t)^{-1}\,{}^{odom}M_o
+
+    with ``odomMc = odomMb bMc``: odometry times the camera in the base from the
+    controller's model at the measured head and leg angles (the same model error at both
+    times, so it mostly cancels). Trusted frames are averaged (running mean over at most
+    ``window`` frames, translation and rotation); one that disagrees with the anchor by
+    more than ``max_jump`` is not trusted. The anchor is dropped when the tracker has not
+    been asked for ``idle_reset`` s (a new attempt of stage 4 starts from fresh frames).
+    Before the first trusted frame the tracker's own observation is passed through.
+    """
+
+    def __init__(
+        self,
+        box: BoxTrackerAdapter,
+        robot: RobotInterface,
+        model: KinematicModel,
+        anchor_quality: float = 0.85,
+        window: int = 10,
+        max_jump: tuple[float, float] = (0.02, math.radians(8.0)),
+        idle_reset: float = 0.5,
+    ) -> None:
+        self.box = box
+        self.robot = robot
+        self.model = model
+        self.anchor_quality = anchor_quality
+        self.window = window
+        self.max_jump = max_jump  # ([m], [rad])
+        self.idle_reset = idle_reset  # [s]
+        self.anchor: np.ndarray | None = None  # (4, 4) odomMo
+        self.count = 0
+        self._history: list[tuple[float, np.ndarray]] = []
+        self._last_call = -math.inf
+        self.last: AnchoredBoxObservation | None = None
+
+    def odomMc(self) -> np.ndarray:
+        """(4, 4) bottom camera in the odometry frame now (odometry and the model)."""
+        bMc = self.model.relative_pose(BASE_FRAME, CAMERA_FRAME, model_q(self.robot, self.model))
+        return odometry_pose(self.robot) @ bMc
+
+    def _camera_at(self, stamp: float) -> np.ndarray:
+        """``odomMc`` recorded at the latest time <= ``stamp`` (the exposure)."""
+        best = self._history[-1][1]
+        for t, M in reversed(self._history):
+            best = M
+            if t <= stamp + 1e-9:
+                break
+        return best
+
+    def reset(self) -> None:
+        """Forget the anchor (the tracker itself keeps its track)."""
+        self.anchor = None
+        self.count = 0
+        self._history.clear()
+
+    def process(
+        self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
+    ) -> AnchoredBoxObservation | object:
+        """Track one frame; the box pose from the anchor once there is one."""
+        now = self.robot.time
+        if now - self._last_call > self.idle_reset:
+            self.reset()
+        self._last_call = now
+        self._history.append((now, self.odomMc()))
+        del self._history[:-20]
+        obs = self.box.process(image, intrinsics, stamp)
+        wMc = self._camera_at(stamp)
+        cMo = getattr(obs, "cMo", None)
+        trusted = (
+            getattr(obs, "status", "") == "tracking"
+            and cMo is not None
+            and bool(np.all(np.isfinite(cMo)))
+            and float(getattr(obs, "quality", 0.0)) >= self.anchor_quality
+        )
+        if trusted:
+            wMo = wMc @ np.asarray(cMo, dtype=float)
+            if self.anchor is None:
+                self.anchor, self.count = wMo, 1
+            else:
+                t_err, r_err = pose_error(wMo, self.anchor)
+                if t_err <= self.max_jump[0] and r_err <= self.max_jump[1]:
+                    self.count = min(self.count + 1, self.window)
+                    self.anchor = _blend(self.anchor, wMo, 1.0 / self.count)
+        if self.anchor is None:
+            return obs
+        self.last = AnchoredBoxObservation(
+            "tracking", inv(wMc) @ self.anchor, float(getattr(obs, "quality", 0.0))
+        )
+        return self.last
+
+
+def _blend(A: np.ndarray, B: np.ndarray, w: float) -> np.ndarray:
+    """Pose a fraction ``w`` of the way from ``A`` to ``B``: translation linear, rotation
+    along the geodesic, ``R = R_A exp(w log(R_A^T R_B))``."""
+    from servo.frames import exp_rot, thetau
+
+    R = A[:3, :3] @ exp_rot(w * thetau(A[:3, :3].T @ B[:3, :3]))
+    return make_pose(R, (1.0 - w) * A[:3, 3] + w * B[:3, 3])
+
+
 @dataclass
 class HandTrackerAdapter:
     """The roundel tracker's ``update(image, intrinsics, stamp)`` as the contract's ``track``."""
@@ -253,23 +372,44 @@ class GraspCheckResult:
 
 
 class VisionGraspMonitor:
-    """The box moves with the hand: ``hMo = cMh^-1 cMo`` stays near its first value.
+    r"""The box moves with the hand: ``hMo = cMh^-1 cMo`` stays near its reference.
 
-    .. math:: \\|t(hMo_0^{-1} hMo)\\| \\le t_{tol},\\quad
-              \\theta(hMo_0^{-1} hMo) \\le \\theta_{tol}
+    .. math:: \|t(hMo_{ref}^{-1} hMo)\| \le t_{tol},\quad
+              \theta(hMo_{ref}^{-1} hMo) \le \theta_{tol}
+
+    The reference is the grasp the hand servo converged to, ``hMo_ref = oMhd^-1``, when
+    ``oMhd`` is given (else the first pose pair compared). The hand hides much of the box
+    once it holds it and the box tracker's estimate then degrades (errors of 2-6 cm at
+    quality ~0.6 in the MuJoCo world), so only box poses the tracker trusts
+    (``box.last.quality >= min_quality``) are compared; a failed grasp leaves the box on the
+    table, visible and well tracked, 10 cm away from where the lifted hand expects it.
     """
 
-    def __init__(self, max_translation: float = 0.03, max_rotation_deg: float = 15.0) -> None:
+    def __init__(
+        self,
+        max_translation: float = 0.03,
+        max_rotation_deg: float = 15.0,
+        oMhd: np.ndarray | None = None,
+        box: BoxTrackerAdapter | None = None,
+        min_quality: float = 0.75,
+    ) -> None:
         self.max_translation = max_translation  # [m]
         self.max_rotation = math.radians(max_rotation_deg)  # [rad]
-        self.reference: np.ndarray | None = None
+        self.nominal = None if oMhd is None else inv(np.asarray(oMhd, dtype=float))
+        self.box = box
+        self.min_quality = min_quality
+        self.reference: np.ndarray | None = self.nominal
 
     def reset(self) -> None:
-        """The next check takes the reference."""
-        self.reference = None
+        """The next check starts from the nominal grasp (or takes the reference)."""
+        self.reference = self.nominal
 
     def check(self, cMo: np.ndarray, cMh: np.ndarray) -> GraspCheckResult:
-        """Compare ``hMo`` with the reference."""
+        """Compare ``hMo`` with the reference (untrusted box poses are no evidence)."""
+        if self.box is not None:
+            quality = float(getattr(self.box.last, "quality", 1.0))
+            if quality < self.min_quality:
+                return GraspCheckResult(True)
         hMo = inv(np.asarray(cMh, dtype=float)) @ np.asarray(cMo, dtype=float)
         if self.reference is None:
             self.reference = hMo
@@ -305,6 +445,55 @@ class TurnSearch:
                 return MoveCommand({}, (0.0, 0.0, float(wz)))
             t += d
         return MoveCommand({}, (0.0, 0.0, 0.0), done=True)
+
+
+class BaseTranslate:
+    r"""Drive the base straight along its heading by ``distance`` [m] on odometry.
+
+    .. math:: v_x = \operatorname{sign}(d)\,\min(v_{max},\ k\,(|d| - s)),\quad
+              s = (p - p_0) \cdot (\cos\psi_0, \sin\psi_0)
+
+    with ``p`` the odometry position, ``p0``/``psi0`` the odometry at the start; done when
+    the remaining distance is below ``tolerance`` (or after ``timeout`` s). Stage 3 uses it
+    to step back from the table before the arm is raised (the hanging hand is under the
+    table top at the base servo's goal) and to come back with the hand above the table.
+    """
+
+    def __init__(
+        self,
+        robot: RobotInterface,
+        distance: float,
+        speed: float = 0.2,
+        gain: float = 2.0,
+        tolerance: float = 0.003,
+        timeout: float = 6.0,
+    ) -> None:
+        self.robot = robot
+        self.distance = float(distance)  # [m] > 0 forward, < 0 backward
+        self.speed = float(speed)  # [m/s]
+        self.gain = float(gain)  # [1/s]
+        self.tolerance = float(tolerance)  # [m]
+        self.timeout = float(timeout)  # [s]
+        self._start: np.ndarray | None = None
+
+    @property
+    def joint_names(self) -> Sequence[str]:
+        """No joints."""
+        return ()
+
+    def step(self, elapsed: float, q: Mapping[str, float]) -> MoveCommand:
+        """The forward velocity towards the remaining distance."""
+        odo = np.asarray(self.robot.base_odometry(), dtype=float)
+        if self._start is None or elapsed <= 0.0:
+            self._start = odo
+        x0, y0, yaw0 = self._start
+        travelled = (odo[0] - x0) * math.cos(yaw0) + (odo[1] - y0) * math.sin(yaw0)  # [m]
+        remaining = abs(self.distance) - math.copysign(1.0, self.distance) * travelled
+        if remaining <= self.tolerance or elapsed >= self.timeout:
+            self._start = None
+            return MoveCommand({}, (0.0, 0.0, 0.0), done=True)
+        v = math.copysign(min(self.speed, self.gain * remaining), self.distance)
+        return MoveCommand({}, (float(v), 0.0, 0.0))
 
 
 class OpenLoopReach:
@@ -357,6 +546,11 @@ class OpenLoopReach:
             return MoveCommand(dict.fromkeys(ARM_JOINTS, 0.0), done=True)
         return self.move.step(elapsed, q)
 
+
+#: Step back [m] before raising the arm: at the base servo's goal the hanging right hand is
+#: under the table top's edge (measured in the MuJoCo world, seeds 0-9: the direct raise
+#: sweeps the wrist 13-17 cm under the table top); 0.3 m back, every raise path clears it.
+RAISE_CLEARANCE = 0.30
 
 #: Follow servo for the delivery: 1.2 m from the person (visp_naoqi; engagement zone 1)
 #: (at 0.9 m the head depth camera loses the person); the held-out box is ~0.9 m from them.
@@ -413,6 +607,8 @@ def build_modules(
     oMhd: np.ndarray | None = None,
     follow: FollowConfig | None = None,
     lift_height: float = 0.10,
+    raise_clearance: float = RAISE_CLEARANCE,
+    anchor_box: bool = True,
 ) -> Mission:
     """Every module of the mission, wired to ``robot`` (see the module docstring)."""
     clock = lambda: robot.time  # noqa: E731 - simulation time for the laws' task clock
@@ -452,7 +648,7 @@ def build_modules(
         base_servo=base_law,
         hand_servo=hand_law,
         follow=FollowLawAdapter(person, FollowServo(follow or DELIVERY_FOLLOW)),
-        grasp_monitor=VisionGraspMonitor(),
+        grasp_monitor=VisionGraspMonitor(oMhd=oMhd, box=box),
         box_search=TurnSearch(((0.3, 3.0), (-0.3, 6.0), (0.3, 3.0))),
         raise_arm=raise_arm,
         lift=lift,
@@ -460,6 +656,9 @@ def build_modules(
         hand_into_view=hand_into_view,
         person_search=TurnSearch(((0.6, 2 * math.pi / 0.6 * 2),)),
         present=present,
+        box_tracker_hand=AnchoredBoxTracker(box, robot, model) if anchor_box else None,
+        raise_retreat=BaseTranslate(robot, -raise_clearance) if raise_clearance > 0 else None,
+        raise_return=BaseTranslate(robot, raise_clearance) if raise_clearance > 0 else None,
     )
     look = posture_move(model, head, 0.3, 1.0) if head else None
     return Mission(

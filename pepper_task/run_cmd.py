@@ -29,9 +29,10 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from pepper_task.config import load_config
+from pepper_task.config import Config, WorldSection, load_config
 from pepper_task.errors import ConfigError, PepperTaskError
 
+METHODS = ("pbvs6", "pbvs5", "openloop")
 HELP = "run the whole fetch-and-deliver mission headless and write a report"
 
 STAGE_NODES: tuple[tuple[str, str], ...] = (
@@ -57,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
     parser.add_argument(
         "--method",
-        choices=("pbvs6", "pbvs5", "openloop"),
+        choices=METHODS,
         default="pbvs6",
         help="hand stage: 6-DOF PBVS (arm + base yaw), 5-DOF PBVS (arm), open-loop IK baseline",
     )
@@ -211,23 +212,6 @@ class _Recorder:
         self.ticks_file.close()
 
 
-def mission_servo_config(servo: Any) -> Any:
-    """The servo configuration of the mission: the tuned gains measured by
-    ``pepper-task bench servo`` in the MuJoCo world where they exist (the thesis's gains
-    need 30 s and more, table 7.1 and section 7.2)."""
-    from dataclasses import replace
-
-    import servo.config as sc
-
-    hand_gain = getattr(sc, "TUNED_HAND_GAIN", None)
-    base_gain = getattr(sc, "TUNED_BASE_GAIN", None)
-    if hand_gain is not None:
-        servo = replace(servo, hand=replace(servo.hand, gain=hand_gain))
-    if base_gain is not None:
-        servo = replace(servo, base=replace(servo.base, gain=base_gain))
-    return servo
-
-
 def _write_tree(root: py_trees.behaviour.Behaviour, out: Path) -> None:
     import shutil
     import subprocess
@@ -244,43 +228,156 @@ def _write_tree(root: py_trees.behaviour.Behaviour, out: Path) -> None:
             )
 
 
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    """Run one mission; returns the report (also written to ``args.out/report.json``)."""
-    config = load_config(args.config)
-    seed = config.mission.seed if args.seed is None else int(args.seed)
+def make_world(world: WorldSection, seed: int, **overrides: object) -> Any:
+    """The seeded :class:`sim.world.World` of episode ``seed`` for the ``[world]`` section.
+
+    The box, light and person come from :meth:`WorldSection.world_config`; the robot's start
+    pose is drawn relative to the placed box (:meth:`WorldSection.robot_start`) and applied
+    as the base joints' initial values (``WorldConfig.initial_joints``), then the episode is
+    reset so that t = 0 starts there.
+    """
+    from dataclasses import replace
+
+    from sim.world import World
+
+    config = world.world_config(seed, **overrides)
+    sim_world = World(config)
+    if getattr(config, "robot_placement", None) == "relative":
+        return sim_world
+    start = world.robot_start(seed, sim_world.episode.box_xyyaw)
+    sim_world.config = replace(config, initial_joints={**config.initial_joints, **start})
+    sim_world.reset()
+    return sim_world
+
+
+def calibration_summary(calibration: Any) -> dict[str, float]:
+    """Magnitude of the controller's model error (report): largest joint offset [deg],
+    largest link-length error [%], camera mount translation [mm] and rotation [deg]."""
+    offsets = [abs(float(v)) for v in calibration.joint_offsets.values()] or [0.0]
+    scales = [abs(float(v)) for v in calibration.link_scales.values()] or [0.0]
+    return {
+        "max_joint_offset_deg": round(math.degrees(max(offsets)), 4),
+        "max_link_scale_pct": round(100.0 * max(scales), 4),
+        "camera_translation_mm": round(
+            1000.0 * float(np.linalg.norm(calibration.camera_translation)), 3
+        ),
+        "camera_rotation_deg": round(
+            math.degrees(float(np.linalg.norm(calibration.camera_rotation))), 4
+        ),
+    }
+
+
+class _GraspWatch:
+    """Evaluation from the simulator's truth: the box lifted >= ``height`` above the table
+    and held there for ``hold`` s of sim time (the grasp-success criterion of issue #7)."""
+
+    def __init__(self, height: float = 0.05, hold: float = 2.0) -> None:
+        self.height = height  # [m]
+        self.hold = hold  # [s]
+        self.since: float | None = None  # start of the current lifted streak [s]
+        self.success_at: float | None = None  # start of the first streak held ``hold`` s
+
+    def update(self, t: float, above_table: float) -> None:
+        """One sample: time [s] and the box's height above the table [m]."""
+        if above_table >= self.height:
+            if self.since is None:
+                self.since = t
+            if self.success_at is None and t - self.since >= self.hold - 1e-9:
+                self.success_at = self.since
+        else:
+            self.since = None
+
+
+def run_mission(
+    config: Config,
+    seed: int,
+    method: str = "pbvs6",
+    out: Path | None = None,
+    perception: str = "real",
+    gif: bool = True,
+    quiet: bool = True,
+    max_time: float | None = None,
+    remove_box_at: float | None = None,
+    viewer: bool = False,
+    world_overrides: dict[str, Any] | None = None,
+    on_tick: Any = None,
+) -> dict[str, Any]:
+    """Run one mission and return its report (the content of ``report.json``).
+
+    ``out`` None writes nothing (no report, tree, log, plots or GIF). ``perception`` "truth"
+    is the labelled TEST MODE (trackers read the simulator). ``max_time`` None: the
+    configuration's ``mission.max_time``. ``remove_box_at`` (fault injection) takes the box
+    off the table at that sim time; ``world_overrides`` are passed to
+    :class:`sim.world.WorldConfig` (tests: camera timing, person scenario); ``on_tick``
+    ``(root, tick, context)`` is called after each tick (tests inject faults with it).
+    """
+    import tempfile
+
+    if method not in METHODS:
+        raise ConfigError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
+    if perception not in ("real", "truth"):
+        raise ConfigError(f"perception must be 'real' or 'truth', got {perception!r}")
     if seed < 0:
         raise ConfigError(f"--seed must be >= 0, got {seed}")
-    max_time = config.mission.max_time if args.max_time is None else float(args.max_time)
+    max_time = config.mission.max_time if max_time is None else float(max_time)
     if not (max_time > 0 and math.isfinite(max_time)):
         raise ConfigError(f"--max-time must be > 0, got {max_time}")
-    out: Path = args.out
+    scratch = None
+    if out is None:
+        scratch = tempfile.TemporaryDirectory(prefix="pepper-run-")
+        out_dir = Path(scratch.name)
+        gif = False
+    else:
+        out_dir = out
+        try:
+            out_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"cannot create output directory {out_dir}: {exc.strerror}") from None
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"cannot create output directory {out}: {exc.strerror}") from None
+        return _run_mission(
+            config, seed, method, out_dir, out is not None, perception, gif, quiet, max_time,
+            remove_box_at, viewer, world_overrides or {}, on_tick,
+        )  # fmt: skip
+    finally:
+        if scratch is not None:
+            scratch.cleanup()
 
+
+def _run_mission(
+    config: Config,
+    seed: int,
+    method: str,
+    out: Path,
+    write: bool,
+    perception: str,
+    gif: bool,
+    quiet: bool,
+    max_time: float,
+    remove_box_at: float | None,
+    viewer_on: bool,
+    world_overrides: dict[str, Any],
+    user_tick: Any,
+) -> dict[str, Any]:
     from behaviours.common import reset_blackboard
     from pepper_task.modules import build_modules
     from perception.hand_tracker import HandTracker
-    from servo.config import ServoConfig
     from servo.frames import inv, pose_error
     from servo.kinematics import CalibrationError, KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
-    from sim.world import World, WorldConfig
     from trees.mission import build_mission_tree
     from trees.runner import run_tree
 
     wall0 = time.perf_counter()
-    world = World(WorldConfig(seed=seed))
+    world = make_world(config.world, seed, **world_overrides)
     robot = SimRobot(world)
     truth = GroundTruth(world)  # evaluation only (and the --perception truth test mode)
     handover = PersonHandover(world)
     rng = np.random.default_rng([seed, 11])
-    model = KinematicModel(CalibrationError.sample(rng, 1.0))
-    servo = mission_servo_config(ServoConfig())
-    if args.perception == "truth":
+    model = KinematicModel(CalibrationError.sample(rng, config.world.calibration_scale))
+    servo = config.servo
+    if perception == "truth":
         from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
 
         box_tracker: Any = TruthBoxTracker(truth)
@@ -290,7 +387,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
         box_tracker = BoxTracker()
         hand_tracker = HandTracker(robot.camera_intrinsics("CameraBottom"))
-    mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=args.method)
+    mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=method)
     from dataclasses import replace
 
     modules = replace(
@@ -300,21 +397,30 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         look=mission.look,
     )
     reset_blackboard()
-    root = build_mission_tree(modules, config.tree, open_loop=args.method == "openloop")
+    root = build_mission_tree(modules, config.tree, open_loop=method == "openloop")
     root.setup_with_descendants()
-    _write_tree(root, out)
-    recorder = _Recorder(out, robot, mission, args.quiet, not args.no_gif)
+    if write:
+        _write_tree(root, out)
+    recorder = _Recorder(out, robot, mission, quiet, gif)
     evaluation: dict[str, Any] = {}
-    recorder.evaluate = lambda: {
-        "box_z": round(float(truth.wMo[2, 3]), 4),
-        "taken": handover.taken,
-        "person_d": round(float(np.hypot(*truth.bMp[:2, 3])), 3),
-    }
+    grasp_watch = _GraspWatch()
+
+    def evaluate() -> dict[str, Any]:
+        above = float(truth.box_height_above_table())
+        grasp_watch.update(robot.time, above)
+        return {
+            "box_z": round(float(truth.wMo[2, 3]), 4),
+            "taken": handover.taken,
+            "person_d": round(float(np.hypot(*truth.bMp[:2, 3])), 3),
+        }
+
+    recorder.evaluate = evaluate
     oMhd = mission.modules.hand_servo.servo.oMhd  # type: ignore[attr-defined]
+    context = {"world": world, "robot": robot, "mission": mission, "truth": truth}
 
     def on_tick(tree: py_trees.behaviour.Behaviour, tick: int) -> None:
         recorder(tree, tick)
-        if args.remove_box_at is not None and robot.time >= args.remove_box_at:
+        if remove_box_at is not None and robot.time >= remove_box_at:
             if "box_removed_at" not in evaluation:
                 world.set_box_pose(np.array([5.0, -5.0, 0.05]), 0.0)
                 evaluation["box_removed_at"] = robot.time
@@ -323,9 +429,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             cMo, cMh = truth.cMo, truth.cMh
             t_err, r_err = pose_error(inv(cMo @ oMhd) @ cMh, np.eye(4))
             evaluation["hand_truth"] = (t_err, r_err)
+        if user_tick is not None:
+            user_tick(tree, tick, context)
 
     viewer = None
-    if args.viewer:
+    if viewer_on:
         try:
             import mujoco.viewer
 
@@ -339,10 +447,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         outcome = run_tree(root, robot, config.tree.tick_rate_hz, max_time, on_tick)
         if not outcome.succeeded:
             failure = outcome.reason or "mission failed"
+            if outcome.status == Status.RUNNING:
+                failure = f"max time {max_time:g} s reached" + (
+                    f" ({outcome.reason})" if outcome.reason else ""
+                )
     except Exception as exc:
         robot.stop()
         failure = f"{type(exc).__name__}: {exc}"
-        (out / "traceback.txt").write_text(traceback.format_exc())
+        if write:
+            (out / "traceback.txt").write_text(traceback.format_exc())
     finally:
         robot.stop()
         recorder.close()
@@ -357,11 +470,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     retries = outcome.retries if outcome is not None else {}
     stages = []
     k = recorder.keys
+    failure_stage: str | None = None
     for label, _node in STAGE_NODES:
         rec = recorder.stages.get(label, {"start": None, "end": None, "status": "INVALID"})
+        status = rec["status"] if rec["start"] is not None else "NOT_RUN"
+        if status == "RUNNING" and outcome is not None and outcome.status != Status.RUNNING:
+            status = "INTERRUPTED"
         entry: dict[str, Any] = {
             "name": label,
-            "status": rec["status"] if rec["start"] is not None else "NOT_RUN",
+            "status": status,
             "sim_time_s": (
                 None
                 if rec["start"] is None
@@ -369,6 +486,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             ),
             "retries": int(sum(retries.get(r, 0) for r in STAGE_RETRIES.get(label, ()))),
         }
+        if status in ("FAILURE", "RUNNING", "INTERRUPTED") and not success:
+            failure_stage = label
         if label == "base_servo":
             tn, th = recorder.value(k.BASE_SERVO_T), recorder.value(k.BASE_SERVO_THETA)
             entry["final_t_mm"] = None if not math.isfinite(tn) else round(1000 * tn, 2)
@@ -382,18 +501,46 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
                 entry["truth_t_mm"] = round(1000 * te, 2)
                 entry["truth_r_deg"] = round(math.degrees(re), 3)
         stages.append(entry)
+    if failure_stage is None and not success:
+        ran = [s["name"] for s in stages if s["status"] != "NOT_RUN"]
+        failure_stage = ran[-1] if ran else STAGE_NODES[0][0]
+    hand_truth = evaluation.get("hand_truth")
+    ran_hand = recorder.stages.get("hand_servo", {}).get("start") is not None
     report: dict[str, Any] = {
         "success": success,
         "seed": seed,
-        "method": args.method,
-        "perception": args.perception,
+        "method": method,
+        "perception": perception,
         "sim_time_s": round(robot.time, 3),
         "wall_time_s": round(time.perf_counter() - wall0, 2),
         "failure_reason": None if success else (failure or "mission failed"),
+        "failure_stage": None if success else failure_stage,
+        "grasp_success": grasp_watch.success_at is not None,
+        "delivery_success": delivered,
+        "time_to_grasp_s": (
+            None if grasp_watch.success_at is None else round(grasp_watch.success_at, 3)
+        ),
+        "time_to_deliver_s": (
+            None if handover.taken_at is None else round(float(handover.taken_at), 3)
+        ),
+        "final_t_mm": (
+            round(1000 * hand_truth[0], 2) if hand_truth is not None and ran_hand else None
+        ),
+        "final_r_deg": (
+            round(math.degrees(hand_truth[1]), 3) if hand_truth is not None and ran_hand else None
+        ),
+        "retries": int(sum(retries.values())),
+        "retries_per_recovery": retries,
+        "calibration": calibration_summary(model.calibration),
         "stages": stages,
-        "retries": retries,
         "timeouts": outcome.timeouts if outcome is not None else {},
         "robot_stopped": bool(robot.is_stopped()),
+        "episode": {
+            "box_xyyaw": [round(float(v), 4) for v in world.episode.box_xyyaw],
+            "robot_xyyaw": [round(float(v), 4) for v in world.episode.robot_xyyaw],
+            "light": round(float(world.episode.light), 4),
+            "person": world.config.person,
+        },
         "evaluation": {
             "box_delivered_to_person": delivered,
             "handover_time_s": handover.taken_at,
@@ -405,19 +552,39 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "ticks": outcome.ticks if outcome is not None else None,
     }
     world.close()
-    from pepper_task.plots import write_plots
+    if write:
+        from pepper_task.plots import write_plots
 
-    try:
-        report["plots"] = write_plots(out, recorder, STAGE_NODES)
-    except Exception as exc:
-        report["plots_error"] = str(exc)
-    if recorder.frames:
-        from pepper_task.video import write_gif
+        try:
+            report["plots"] = write_plots(out, recorder, STAGE_NODES)
+        except Exception as exc:
+            report["plots_error"] = str(exc)
+        if recorder.frames:
+            from pepper_task.video import write_gif
 
-        write_gif(out / "camera.gif", recorder.frames)
+            write_gif(out / "camera.gif", recorder.frames)
     report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
-    (out / "report.json").write_text(json.dumps(report, indent=2))
+    if write:
+        (out / "report.json").write_text(json.dumps(report, indent=2))
     return report
+
+
+def run(args: argparse.Namespace) -> dict[str, Any]:
+    """Run one mission from the command line; returns the report (also in ``report.json``)."""
+    config = load_config(args.config)
+    seed = config.mission.seed if args.seed is None else int(args.seed)
+    return run_mission(
+        config,
+        seed,
+        method=args.method,
+        out=args.out,
+        perception=args.perception,
+        gif=not args.no_gif,
+        quiet=args.quiet,
+        max_time=args.max_time,
+        remove_box_at=args.remove_box_at,
+        viewer=args.viewer,
+    )
 
 
 def main(args: argparse.Namespace) -> int:

@@ -11,7 +11,8 @@ The thesis's procedure (chapter 7, fig. 7.2) as a py_trees tree. Every stage is 
     |  `- BaseServoRecovery                  Recovery (retries.base_servo)
     |     |- BaseServoLoop                   Sequence: TrackBox, ServoBase
     |     `- ReacquireBox                    box lost? -> stop (leaves stop), find it again
-    |- 3 RaiseArm                            SimTimeout: open the hand, open-loop arm raise
+    |- 3 RaiseArm                            SimTimeout: open the hand, [step back], open-loop
+    |                                        arm raise, [step in again]
     |- GraspRecovery                         Recovery (retries.grasp): open, back off, retry
     |  `- GraspAttempt                       Sequence (memory)
     |     |- 4 HandServo                     SimTimeout
@@ -104,6 +105,9 @@ class MissionModules:
     retract: Motion | None = None  # stage 6: bring the empty arm back after the release
     open_loop_reach: OpenLoopPlanner | None = None  # stage 4 of the open-loop baseline
     look: Motion | None = None  # before stage 1: hold the head where the servos expect it
+    box_tracker_hand: BoxTracker | None = None  # stage 4: box pose anchored in odometry
+    raise_retreat: Motion | None = None  # stage 3: step back from the table before the raise
+    raise_return: Motion | None = None  # stage 3: come back with the hand above the table
 
 
 class UnwiredModuleError(PepperTaskError):
@@ -147,8 +151,8 @@ def build_mission_tree(
     robot, age = m.robot, cfg.camera_timeout
     t, r = cfg.timeouts, cfg.retries
 
-    def track_box(name: str) -> TrackBox:
-        return TrackBox(name, robot, m.box_tracker, max_age=age)
+    def track_box(name: str, tracker: BoxTracker | None = None) -> TrackBox:
+        return TrackBox(name, robot, tracker or m.box_tracker, max_age=age)
 
     def track_hand(name: str) -> TrackHand:
         return TrackHand(name, robot, m.hand_tracker, max_age=age)
@@ -182,8 +186,10 @@ def build_mission_tree(
             policy=ParallelPolicy.SuccessOnSelected(children=[motion], synchronise=False),
             children=[
                 motion,
-                track_box(f"Box?{suffix}"),
-                track_hand(f"Markers?{suffix}"),
+                # the hand hides the box it holds: a lost track is no evidence of a slip,
+                # the trackers keep trying and the monitor judges the poses they give
+                FailureIsRunning(f"KeepTrackingBox{suffix}", track_box(f"Box?{suffix}")),
+                FailureIsRunning(f"KeepTrackingHand{suffix}", track_hand(f"Markers?{suffix}")),
                 MonitorGrasp(f"BoxMovesWithHand{suffix}", m.grasp_monitor),
             ],
         )
@@ -226,7 +232,17 @@ def build_mission_tree(
             memory=True,
             children=[
                 SetHand("OpenHand", robot, 0.0, cfg.hand_settle_time),
+                *(
+                    [PlayMotion("StepBack", robot, m.raise_retreat)]
+                    if m.raise_retreat is not None
+                    else []
+                ),
                 PlayMotion("RaiseArm", robot, m.raise_arm),
+                *(
+                    [PlayMotion("StepIn", robot, m.raise_return)]
+                    if m.raise_return is not None
+                    else []
+                ),
             ],
         ),
         t.raise_arm,
@@ -244,7 +260,7 @@ def build_mission_tree(
                 "HandServoLoop",
                 memory=False,
                 children=[
-                    track_box("Box? hand"),
+                    track_box("Box? hand", m.box_tracker_hand),
                     track_hand("Markers? hand"),
                     ServoHand("ServoHand", robot, m.hand_servo),
                 ],

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from pepper_task.cli import main
+from pepper_task.errors import ConfigError
 
 STAGES = ["init_tracker", "base_servo", "raise_arm", "hand_servo", "close_and_lift", "deliver"]
 
@@ -26,6 +27,20 @@ def _check_schema(report: dict) -> None:
     ):
         assert isinstance(report[key], kind), key
     assert report["failure_reason"] is None or isinstance(report["failure_reason"], str)
+    # the benchmark's fields
+    for key in ("grasp_success", "delivery_success"):
+        assert isinstance(report[key], bool), key
+    for key in ("time_to_grasp_s", "time_to_deliver_s", "final_t_mm", "final_r_deg"):
+        assert report[key] is None or isinstance(report[key], float), key
+    assert isinstance(report["retries"], int)
+    assert report["retries"] == sum(report["retries_per_recovery"].values())
+    assert report["success"] or report["failure_stage"] in STAGES
+    assert set(report["calibration"]) == {
+        "max_joint_offset_deg",
+        "max_link_scale_pct",
+        "camera_translation_mm",
+        "camera_rotation_deg",
+    }
     assert [s["name"] for s in report["stages"]] == STAGES
     for s in report["stages"]:
         assert set(s) >= {"name", "status", "sim_time_s", "retries"}
@@ -84,6 +99,24 @@ def test_failed_run_writes_report_and_stops(tmp_path: Path) -> None:
         assert (out / name).is_file()
     ticks = [json.loads(line) for line in (out / "ticks.jsonl").read_text().splitlines()]
     np.testing.assert_allclose(np.diff([t["t"] for t in ticks]), 0.05, atol=1e-6)
+    assert report["failure_stage"] == "init_tracker"
+    assert report["grasp_success"] is False and report["final_t_mm"] is None
+
+
+def test_run_mission_without_out_writes_nothing(tmp_path: Path, monkeypatch) -> None:
+    """``out=None``: the report is returned, nothing is written; same numbers as a CLI run."""
+    from pepper_task.config import Config
+    from pepper_task.run_cmd import run_mission
+
+    monkeypatch.chdir(tmp_path)
+    report = run_mission(
+        Config(), seed=3, perception="truth", max_time=3.0, remove_box_at=0.2, out=None
+    )
+    _check_schema(report)
+    assert list(tmp_path.iterdir()) == []
+    assert report["success"] is False and report["sim_time_s"] == pytest.approx(3.0, abs=0.051)
+    with pytest.raises(ConfigError, match="method must be one of"):
+        run_mission(Config(), seed=0, method="teleport")
 
 
 @pytest.mark.slow

@@ -292,7 +292,7 @@ def test_unwatched_delivery_and_tick_rate() -> None:
 def test_tree_structure() -> None:
     root = build_mission_tree(unwired_modules())
     names = [n.name for n in root.iterate()]
-    assert len(names) == len(set(names)) == 70
+    assert len(names) == len(set(names)) == 74  # 70 + KeepTracking{Box,Hand} lift/follow
     assert [c.name for c in root.children] == [
         "1 InitTracker",
         "2 BaseServo",
