@@ -242,7 +242,11 @@ class TreeConfig(ConfigSection):
     tick_rate_hz: float = 20.0  # thesis 7.2: "each iteration is done at 20Hz"
     camera_timeout: float = 1.0  # [s] a tracker whose newest frame is older fails
     hand_settle_time: float = 1.0  # [s] wait after an open/close command (no tactile feedback)
-    watch_grasp_while_delivering: bool = True  # keep checking that the box moves with the hand
+    # Stage 6 vision grasp watch, off: while following, the head looks at the person and the
+    # hand's roundels are out of the bottom camera's view (pepper-task run, seed 2: lost in
+    # 109 of 123 follow ticks, not one box/hand pose pair compared), so it checks nothing and
+    # the hand tracker's full threshold sweep on every frame slows the run.
+    watch_grasp_while_delivering: bool = False
     timeouts: StageTimeouts = field(default_factory=StageTimeouts)
     retries: StageRetries = field(default_factory=StageRetries)
 
@@ -435,6 +439,53 @@ class WorldSection(ConfigSection):
 
 
 # --------------------------------------------------------------------------------------------
+# delivery (stage 6)
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class DeliverySection(ConfigSection):
+    """Stage 6 of the mission: the settings of :class:`pepper_task.delivery.DeliveryConfig`
+    a run may change (the follow servo keeps thesis A.5's Z* = 1.2 m)."""
+
+    handover_distance_m: float = 0.75  # [m] base to person for the hand-over (arm ~0.45 m)
+    coast_s: float = 1.5  # [s] a person missed this long still counts as "visible"
+    gaze_max_yaw: float = 0.7  # [rad] |HeadYaw| while looking at the person
+    search_wz_rps: float = 0.4  # [rad/s] turn in place while nobody is seen
+    search_turns: float = 2.0  # full turns before the person search is exhausted
+
+    def __post_init__(self) -> None:
+        for name in ("handover_distance_m", "search_wz_rps", "search_turns"):
+            value = getattr(self, name)
+            require(_positive(value), name, f"must be > 0, got {value}")
+        require(
+            math.isfinite(self.coast_s) and self.coast_s >= 0.0,
+            "coast_s",
+            f"must be >= 0 s, got {self.coast_s}",
+        )
+        require(
+            math.isfinite(self.gaze_max_yaw) and 0.0 <= self.gaze_max_yaw <= 2.0,
+            "gaze_max_yaw",
+            f"must be in [0, 2] rad, got {self.gaze_max_yaw}",
+        )
+
+    def delivery_config(self) -> Any:
+        """The :class:`pepper_task.delivery.DeliveryConfig` of these settings."""
+        from pepper_task.delivery import DeliveryConfig
+
+        try:
+            return DeliveryConfig(
+                handover_distance_m=self.handover_distance_m,
+                coast_s=self.coast_s,
+                gaze_max_yaw=self.gaze_max_yaw,
+                search_wz_rps=self.search_wz_rps,
+                search_turns=self.search_turns,
+            )
+        except ConfigError as exc:
+            raise ConfigError(f"config: {exc}") from None
+
+
+# --------------------------------------------------------------------------------------------
 # the file
 # --------------------------------------------------------------------------------------------
 
@@ -447,6 +498,7 @@ class Config(ConfigSection):
     tree: TreeConfig = field(default_factory=TreeConfig)
     servo: ServoConfig = field(default_factory=mission_servo_defaults)
     world: WorldSection = field(default_factory=WorldSection)
+    delivery: DeliverySection = field(default_factory=DeliverySection)
 
 
 def parse_config(text: str, source: str = "<string>") -> Config:

@@ -359,6 +359,7 @@ def _run_mission(
     user_tick: Any,
 ) -> dict[str, Any]:
     from behaviours.common import reset_blackboard
+    from pepper_task.delivery import build_delivery_modules
     from pepper_task.modules import build_modules
     from perception.hand_tracker import HandTracker
     from servo.frames import inv, pose_error
@@ -390,9 +391,18 @@ def _run_mission(
     mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=method)
     from dataclasses import replace
 
+    # stage 6 (pepper_task/delivery.py); the retract's vision release check is left out: its
+    # top-camera box tracking was verified with the truth test mode only
+    delivery = build_delivery_modules(
+        robot, model, box_tracker=None, config=config.delivery.delivery_config()
+    )
     modules = replace(
         mission.modules,
-        retract=mission.retract,
+        person_tracker=delivery.person_tracker,
+        follow=delivery.follow,
+        person_search=delivery.person_search,
+        present=delivery.present,
+        retract=delivery.retract,
         open_loop_reach=mission.open_loop,
         look=mission.look,
     )
@@ -416,7 +426,13 @@ def _run_mission(
 
     recorder.evaluate = evaluate
     oMhd = mission.modules.hand_servo.servo.oMhd  # type: ignore[attr-defined]
-    context = {"world": world, "robot": robot, "mission": mission, "truth": truth}
+    context = {
+        "world": world,
+        "robot": robot,
+        "mission": mission,
+        "delivery": delivery,
+        "truth": truth,
+    }
 
     def on_tick(tree: py_trees.behaviour.Behaviour, tick: int) -> None:
         recorder(tree, tick)

@@ -1,25 +1,47 @@
-"""``pepper-task bench person``: people perception and following in the MuJoCo world.
+"""``pepper-task bench person``: people perception, person following and box delivery.
 
-Each trial is one seeded episode (``sim.world.World``) with a walking person. The robot
-searches by turning in place until the tracker has a person, then runs the follow servo on the
-tracked person (:class:`pepper_task.person_follower.PersonFollower`: depth camera ->
-:class:`perception.people.PeopleDetector` -> :class:`perception.people_tracker.PeopleTracker`
--> :class:`servo.follow.FollowServo`).
+Trial ``i`` runs seed ``S + i`` with person scenario ``SCENARIOS[i % 4]`` and is two seeded
+episodes of the MuJoCo world, one after the other in the same worker:
+
+1. **follow** (``sim.world.World``, ``--duration`` s): the robot searches by turning in place
+   until the tracker has a person, then runs the follow servo on the tracked person
+   (:class:`pepper_task.person_follower.PersonFollower`: depth camera ->
+   :class:`perception.people.PeopleDetector` -> :class:`perception.people_tracker.PeopleTracker`
+   -> :class:`servo.follow.FollowServo`, ``Z* = 1.2 m``, thesis A.5). No arm, no box: this
+   episode measures perception and following alone, at a constant ``Z*``.
+2. **deliver** (the mission's world, :func:`pepper_task.run_cmd.make_world`): the box is
+   grasped and lifted by :func:`sim.scripted.scripted_grasp` (set-up, reads the simulator's
+   truth), the head is put where stages 1-5 leave it, then the mission's own ``6 Deliver``
+   subtree (:func:`trees.mission.build_mission_tree`, its last stage) runs on the stage-6
+   modules of :func:`pepper_task.delivery.build_delivery_modules` with the mission's
+   ``[delivery]`` and ``[tree]`` settings, until it ends or its stage timeout. The simulated
+   person takes the box when it is released within reach (:class:`sim.handover.PersonHandover`).
+
 Measured against the simulator's truth (allowed here, in a benchmark):
 
-- ``detection_rate``: depth frames with the person fully in view at 1-4 m in which a
-  detection lies within 0.3 m of the true person, over all such frames;
-- ``position_err_m_median``: median horizontal error of those detections [m];
-- ``follow_distance_err_m_median``: median ``|d - Z*|`` once the servo first converged [m];
-- ``min_distance_m``: smallest true robot-person distance while following [m];
-- ``handover_ready_rate``: trials in which the person was judged still while the robot stood
-  within 0.3 m of ``Z*`` facing the person (within 10 deg): the moment delivery would start;
-- ``delivery_success_rate``: ``null`` here: this bench runs no arm and no box, so it cannot tell
-  whether a box reached the person; the mission benchmark measures delivery.
+- ``detection_rate`` (follow): depth frames with the person fully in view at 1-4 m in which
+  a detection lies within 0.3 m of the true person, over all such frames;
+- ``position_err_m_median`` (follow): median horizontal error of those detections [m];
+- ``follow_distance_err_m_median`` (follow): median ``|d - Z*|`` once the servo first
+  converged [m];
+- ``min_distance_m`` (follow): smallest true robot-person distance while following [m];
+- ``delivery_success_rate`` (deliver): trials whose box ended with the person (taken by the
+  person and held there, above ``HandoverConfig.min_height``, not on the floor) over all
+  trials;
+- ``delivery_time_s_median`` (deliver): median time from the start of stage 6 until the
+  person took the box, over delivered trials [s];
+- ``delivery_min_distance_m`` (deliver): smallest true base-to-person distance (floor point,
+  horizontal) during stage 6 over all trials [m];
+- ``deliver_stage_success_rate`` (deliver): trials in which the ``6 Deliver`` subtree itself
+  returned SUCCESS (the box can be with the person while a later leaf, e.g. the retract,
+  failed).
 
-Trials run in ``--jobs`` worker processes (spawned, one GL context each); the per-trial table
-and the summary are printed. The depth camera's mount ``bMc`` is read from the simulator
-(the head does not move during following); a controller takes it from ``servo.kinematics``.
+The controllers never read the truth: the truth sets the delivery scene up (scripted grasp),
+provides the labelled test-mode box and hand trackers of the grasp watch (the mission's
+``--perception truth``; its grasp reference is the scripted grasp, not the hand servo's
+``oMhd``) and scores the outcome. Trials run in ``--jobs`` spawned worker processes (one GL
+context each); each trial depends only on its seed and the options. The per-trial table and
+the summary are printed; ``--out`` gets the JSON.
 """
 
 from __future__ import annotations
@@ -27,21 +49,36 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
+from collections.abc import Iterable, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from pepper_task.errors import ConfigError
 
-HELP = "measure people detection and person following in the simulated world"
+HELP = "measure people detection, person following and box delivery in the simulated world"
 
 SCENARIOS = ("static", "straight", "turning", "stopping")
+FLOOR_BOX_Z = 0.2  # [m] a box centre below this lies on the floor (half height 0.05 m)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--trials", type=int, default=4, help="number of episodes (default 4)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the first episode")
-    parser.add_argument("--duration", type=float, default=40.0, help="simulated s per trial")
+    parser.add_argument("--trials", type=int, default=8, help="number of trials (default 8)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the first trial")
+    parser.add_argument(
+        "--duration", type=float, default=40.0, help="simulated s of each follow episode"
+    )
+    parser.add_argument(
+        "--deliver-time",
+        type=float,
+        default=None,
+        help="simulated s budget of each delivery (default: the config's tree.timeouts.deliver)",
+    )
+    parser.add_argument(
+        "--config", type=Path, default=None, help="mission TOML (default: built-in defaults)"
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
 
@@ -57,13 +94,12 @@ def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
     return abs(math.atan2(p_c[0], p_c[2])) + math.atan2(0.35, d) < half_fov
 
 
-def run_trial(seed: int, scenario: str, duration: float) -> dict:
-    """One episode; returns the raw per-trial measurements."""
+def run_follow_trial(seed: int, scenario: str, duration: float) -> dict[str, Any]:
+    """Follow-only episode of ``duration`` [s]; returns the raw measurements."""
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()  # a spawned worker imports mujoco afresh
     from pepper_task.person_follower import PersonFollower
-    from perception.people_tracker import PersonStillDetector
     from sim.ground_truth import GroundTruth
     from sim.robot import SimRobot
     from sim.world import World, WorldConfig
@@ -74,12 +110,11 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
         truth = GroundTruth(world)
         follower = PersonFollower(robot)
         servo = follower.servo
-        still = PersonStillDetector()
         in_view = hits = 0
         pos_err: list[float] = []
         follow_err: list[float] = []
         distances: list[float] = []
-        converged_once = ready = False
+        converged_once = False
         final_status, final_reason = "searching", ""
         K = robot.camera_intrinsics("CameraDepth")
         half_fov = math.atan(min(K.u0, K.width - K.u0) / K.px)  # [rad]
@@ -89,104 +124,293 @@ def run_trial(seed: int, scenario: str, duration: float) -> dict:
             robot.set_base_velocity(*out.base_velocity)
             final_status, final_reason = out.status, out.reason
             bMp = truth.bMp
-            if out.detection is not None:
-                if _in_view(bMp, bMc, half_fov):
-                    in_view += 1
-                    errs = [
-                        float(np.hypot(*(d.position_b[:2] - bMp[:2, 3])))
-                        for d in out.detection.detections
-                    ]
-                    if errs and min(errs) < 0.3:
-                        hits += 1
-                        pos_err.append(min(errs))
+            if out.detection is not None and _in_view(bMp, bMc, half_fov):
+                in_view += 1
+                errs = [
+                    float(np.hypot(*(d.position_b[:2] - bMp[:2, 3])))
+                    for d in out.detection.detections
+                ]
+                if errs and min(errs) < 0.3:
+                    hits += 1
+                    pos_err.append(min(errs))
             if out.command is not None:
                 d_true = float(np.hypot(bMp[0, 3], bMp[1, 3]))
                 distances.append(d_true)
                 converged_once = converged_once or out.command.converged
                 if converged_once:
                     follow_err.append(abs(d_true - servo.config.desired_distance_m))
-                target = follower.tracker.track(out.target_id)
-                speed = target.speed if target is not None else math.nan
-                is_still = still.update(speed, robot.time)
-                facing = abs(math.atan2(bMp[1, 3], bMp[0, 3])) < math.radians(10.0)
-                if is_still and facing and abs(d_true - servo.config.desired_distance_m) < 0.3:
-                    ready = True
             robot.advance()
         robot.stop()
     finally:
         world.close()
     return {
-        "seed": seed,
-        "scenario": scenario,
         "frames_in_view": in_view,
         "frames_detected": hits,
         "position_err_m": pos_err,
         "follow_err_m": follow_err,
         "min_distance_m": min(distances) if distances else math.nan,
-        "handover_ready": ready,
         "final_status": final_status,
         "final_reason": final_reason,
     }
 
 
-def _trial_job(job: tuple[int, str, float]) -> dict:
+def run_delivery_trial(
+    seed: int, scenario: str, config_path: Path | None = None, max_time: float | None = None
+) -> dict[str, Any]:
+    """Scripted lifted box, then the mission's ``6 Deliver`` subtree; returns the outcome.
+
+    ``max_time`` [s] bounds the stage (default: the config's ``tree.timeouts.deliver``, which
+    the subtree's own :class:`~trees.timeout.SimTimeout` enforces as well).
+    """
+    from pepper_task.gl import configure_headless_gl
+
+    configure_headless_gl()
+    from dataclasses import replace
+
+    import py_trees
+
+    from behaviours.common import reset_blackboard
+    from pepper_task.config import load_config
+    from pepper_task.delivery import build_delivery_modules
+    from pepper_task.modules import VisionGraspMonitor, build_modules
+    from pepper_task.run_cmd import make_world
+    from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
+    from servo.kinematics import CalibrationError, KinematicModel
+    from sim.ground_truth import GroundTruth
+    from sim.handover import PersonHandover
+    from sim.robot import SimRobot
+    from sim.scripted import scripted_grasp
+    from trees.mission import build_mission_tree
+    from trees.runner import run_tree
+
+    config = load_config(config_path)
+    tree_cfg = config.tree
+    budget = float(max_time) if max_time is not None else float(tree_cfg.timeouts.deliver)
+    world = make_world(config.world, seed, person=scenario)
+    try:
+        robot, truth = SimRobot(world), GroundTruth(world)
+        handover = PersonHandover(world)
+        grasp = scripted_grasp(robot, truth)  # set-up: the box lifted in the right hand
+        robot.teleport(dict(getattr(config.servo, "head_posture", ())))  # after stages 1-5
+        # the controller's model, drawn as pepper-task run draws it
+        rng = np.random.default_rng([seed, 11])
+        model = KinematicModel(CalibrationError.sample(rng, config.world.calibration_scale))
+        mission = build_modules(
+            robot, model, config.servo, TruthBoxTracker(truth), TruthHandTracker(truth)
+        )
+        delivery = build_delivery_modules(
+            robot, model, box_tracker=None, config=config.delivery.delivery_config()
+        )
+        modules = replace(
+            mission.modules,
+            person_tracker=delivery.person_tracker,
+            follow=delivery.follow,
+            person_search=delivery.person_search,
+            present=delivery.present,
+            retract=delivery.retract,
+            # the grasp watch's reference: the scripted grasp, taken at the first comparison
+            grasp_monitor=VisionGraspMonitor(oMhd=None, box=mission.box),
+        )
+        tree = build_mission_tree(modules, tree_cfg)
+        stage6 = next(c for c in tree.children if c.name == "6 Deliver")
+        reset_blackboard()
+        stage6.setup_with_descendants()
+        distances: list[float] = []
+        t0 = robot.time
+        outcome = run_tree(
+            stage6,
+            robot,
+            tree_cfg.tick_rate_hz,
+            budget,
+            lambda _tree, _tick: distances.append(float(np.hypot(*truth.bMp[:2, 3]))),
+        )
+        py_trees.blackboard.Blackboard.clear()
+        box_z = float(truth.wMo[2, 3])  # [m] box centre above the floor
+        box_person = handover.box_distance()  # [m]
+        held = box_z > handover.config.min_height and box_person <= handover.config.reach
+        taken_at = handover.taken_at
+    finally:
+        world.close()
+    return {
+        "grasp_lift_m": grasp.lift_height,
+        "delivered": bool(handover.taken and held),
+        "deliver_time_s": (taken_at - t0) if taken_at is not None else math.nan,
+        "deliver_min_distance_m": min(distances) if distances else math.nan,
+        "deliver_final_distance_m": distances[-1] if distances else math.nan,
+        "box_z_m": box_z,
+        "box_on_floor": box_z < FLOOR_BOX_Z,
+        "box_person_m": box_person,
+        "deliver_status": outcome.status.name,
+        "deliver_reason": outcome.reason,
+        "deliver_stage_s": robot.time - t0,
+        "follow_retries": int(outcome.retries.get("follow", 0)),
+    }
+
+
+def run_trial(
+    seed: int,
+    scenario: str,
+    duration: float,
+    config_path: Path | None = None,
+    deliver_time: float | None = None,
+) -> dict[str, Any]:
+    """One trial: the follow episode, then the delivery episode, of the same seed."""
+    follow = run_follow_trial(seed, scenario, duration)
+    deliver = run_delivery_trial(seed, scenario, config_path, deliver_time)
+    return {"seed": seed, "scenario": scenario, **follow, **deliver}
+
+
+def _trial_job(job: tuple[int, str, float, Path | None, float | None]) -> dict[str, Any]:
     return run_trial(*job)
 
 
-def _median(values: list[float]) -> float:
-    return float(np.median(values)) if values else math.nan
+def _median(values: Iterable[float]) -> float:
+    v = [x for x in values if math.isfinite(x)]
+    return float(np.median(v)) if v else math.nan
 
 
-def main(args: argparse.Namespace) -> int:
-    if args.trials < 1 or not args.duration > 0.0 or args.jobs < 1:
-        raise ConfigError("--trials and --jobs must be >= 1 and --duration > 0")
-    jobs = [
-        (args.seed + i, SCENARIOS[i % len(SCENARIOS)], float(args.duration))
-        for i in range(args.trials)
-    ]
-    if args.jobs == 1 or len(jobs) == 1:
-        trials = [_trial_job(j) for j in jobs]
-    else:
-        import multiprocessing as mp
+def _finite_min(values: Iterable[float]) -> float:
+    v = [x for x in values if math.isfinite(x)]
+    return min(v) if v else math.nan
 
-        with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
-            trials = pool.map(_trial_job, jobs)
-    for i, trial in enumerate(trials):
-        seed = trial["seed"]
-        print(
-            f"trial {i} seed {seed} {trial['scenario']:9s} "
-            f"detected {trial['frames_detected']}/{trial['frames_in_view']} "
-            f"pos_err_med {_median(trial['position_err_m']):.3f} m "
-            f"follow_err_med {_median(trial['follow_err_m']):.3f} m "
-            f"min_d {trial['min_distance_m']:.2f} m handover-ready {trial['handover_ready']} "
-            f"status {trial['final_status']}"
-        )
+
+def summarize(trials: Sequence[dict[str, Any]], meta: dict[str, Any]) -> dict[str, Any]:
+    """The bench's summary of per-trial records (``run_trial``'s dicts).
+
+    Rates: ``detection_rate = sum(detected) / sum(in_view)`` over all follow frames;
+    ``delivery_success_rate = #delivered / #trials``; medians and minima skip NaN.
+    """
+    n = len(trials)
+    if n == 0:
+        raise ConfigError("no trials to summarise")
     in_view = sum(t["frames_in_view"] for t in trials)
-    mins = [t["min_distance_m"] for t in trials if math.isfinite(t["min_distance_m"])]
-    summary = {
-        "trials": args.trials,
-        "seed": args.seed,
-        "duration_s": args.duration,
-        "detection_rate": sum(t["frames_detected"] for t in trials) / in_view if in_view else 0.0,
-        "position_err_m_median": _median([e for t in trials for e in t["position_err_m"]]),
-        "follow_distance_err_m_median": _median([e for t in trials for e in t["follow_err_m"]]),
-        "min_distance_m": min(mins) if mins else math.nan,
-        "handover_ready_rate": sum(t["handover_ready"] for t in trials) / len(trials),
-        "delivery_success_rate": None,
+    detected = sum(t["frames_detected"] for t in trials)
+    delivered = [t for t in trials if t["delivered"]]
+    return {
+        **{k: meta[k] for k in ("trials", "seed", "duration_s") if k in meta},
+        "detection_rate": detected / in_view if in_view else 0.0,
+        "position_err_m_median": _median(e for t in trials for e in t["position_err_m"]),
+        "follow_distance_err_m_median": _median(e for t in trials for e in t["follow_err_m"]),
+        "min_distance_m": _finite_min(t["min_distance_m"] for t in trials),
+        "delivery_success_rate": len(delivered) / n,
+        "delivery_time_s_median": _median(t["deliver_time_s"] for t in delivered),
+        "delivery_min_distance_m": _finite_min(t["deliver_min_distance_m"] for t in trials),
+        "deliver_stage_success_rate": sum(t["deliver_status"] == "SUCCESS" for t in trials) / n,
+        "boxes_on_floor": sum(bool(t["box_on_floor"]) for t in trials),
+        "meta": meta,
         "per_trial": [
             {k: v for k, v in t.items() if k not in ("position_err_m", "follow_err_m")}
             for t in trials
         ],
     }
+
+
+def _meta(args: argparse.Namespace) -> dict[str, Any]:
+    return {
+        "trials": args.trials,
+        "seed": args.seed,
+        "duration_s": args.duration,
+        "deliver_time_s": args.deliver_time,
+        "config": str(args.config) if args.config is not None else None,
+        "scenarios": list(SCENARIOS),
+        "episodes": (
+            "each trial = a follow-only episode (sim.world.World, --duration s, no arm/box: "
+            "detection_rate, position_err_m_median, follow_distance_err_m_median, "
+            "min_distance_m) then a delivery episode of the same seed (the mission's world, "
+            "scripted lifted box, the mission's '6 Deliver' subtree and stage-6 modules: "
+            "delivery_* keys, deliver_stage_success_rate, boxes_on_floor)"
+        ),
+        "delivered": (
+            "sim.handover: the person took the box and holds it at the end (box centre above "
+            "HandoverConfig.min_height, within reach of the person's axis)"
+        ),
+        "grasp_watch": (
+            "tree.watch_grasp_while_delivering as configured, with the labelled truth test-mode "
+            "box and hand trackers; grasp reference = the scripted grasp"
+        ),
+        "release_check": "none (plain retract, as pepper-task run wires stage 6)",
+    }
+
+
+def _jsonable(value: Any) -> Any:
+    """NaN -> None (strict JSON), numpy scalars -> Python, recursively."""
+    if isinstance(value, dict):
+        return {k: _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _print_trial(i: int, t: dict[str, Any]) -> None:
+    print(
+        f"trial {i} seed {t['seed']} {t['scenario']:9s} "
+        f"detected {t['frames_detected']}/{t['frames_in_view']} "
+        f"pos_err_med {_median(t['position_err_m']):.3f} m "
+        f"follow_err_med {_median(t['follow_err_m']):.3f} m "
+        f"min_d {t['min_distance_m']:.2f} m | "
+        f"delivered {t['delivered']} in {t['deliver_time_s']:.1f} s "
+        f"min_d {t['deliver_min_distance_m']:.2f} m box_z {t['box_z_m']:.2f} m "
+        f"stage6 {t['deliver_status']} {t['deliver_reason']}".rstrip()
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    if args.trials < 1 or not args.duration > 0.0 or args.jobs < 1:
+        raise ConfigError("--trials and --jobs must be >= 1 and --duration > 0")
+    if args.deliver_time is not None and not args.deliver_time > 0.0:
+        raise ConfigError("--deliver-time must be > 0")
+    if args.config is not None:
+        from pepper_task.config import load_config
+
+        load_config(args.config)  # bad files fail here with one line, before any trial
+    from tqdm import tqdm
+
+    jobs = [
+        (
+            args.seed + i,
+            SCENARIOS[i % len(SCENARIOS)],
+            float(args.duration),
+            args.config,
+            args.deliver_time,
+        )
+        for i in range(args.trials)
+    ]
+    bar = tqdm(total=len(jobs), desc="person trials", file=sys.stderr, smoothing=0)
+    try:
+        if args.jobs == 1 or len(jobs) == 1:
+            trials = []
+            for j in jobs:
+                trials.append(_trial_job(j))
+                bar.update()
+        else:
+            import multiprocessing as mp
+
+            with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
+                trials = []
+                for t in pool.imap(_trial_job, jobs):  # results in job order
+                    trials.append(t)
+                    bar.update()
+    finally:
+        bar.close()
+    for i, trial in enumerate(trials):
+        _print_trial(i, trial)
+    summary = summarize(trials, _meta(args))
     for key in (
         "detection_rate",
         "position_err_m_median",
         "follow_distance_err_m_median",
         "min_distance_m",
-        "handover_ready_rate",
+        "delivery_success_rate",
+        "delivery_time_s_median",
+        "delivery_min_distance_m",
+        "deliver_stage_success_rate",
     ):
         print(f"{key:30s} {summary[key]:.3f}")
-    print(f"{'delivery_success_rate':30s} n/a (no arm or box in this bench: see bench mission)")
+    print(f"{'boxes_on_floor':30s} {summary['boxes_on_floor']}")
     if args.out is not None:
-        args.out.write_text(json.dumps(summary, indent=2))
+        args.out.write_text(json.dumps(_jsonable(summary), indent=2, allow_nan=False))
     return 0

@@ -133,3 +133,32 @@ def test_end_to_end_truth_mode(tmp_path: Path) -> None:
     assert report["wall_time_s"] < 120.0
     for name in ("tree.svg", "tree.png", "camera.gif", "plot_hand_servo.png"):
         assert (out / name).is_file()
+
+
+@pytest.mark.slow
+def test_end_to_end_real_perception_delivers(tmp_path: Path) -> None:
+    """The default run (REAL perception, pbvs6) on seed 3: every stage succeeds, the box ends
+    with the person (sim/handover.py), the report has the benchmark's schema, exit 0."""
+    out = tmp_path / "real"
+    code = main(["run", "--out", str(out), "--seed", "3", "--no-gif", "--quiet"])
+    report = json.loads((out / "report.json").read_text())
+    _check_schema(report)
+    assert code == 0
+    assert report["success"] is True and report["failure_reason"] is None
+    assert report["failure_stage"] is None and report["perception"] == "real"
+    assert report["grasp_success"] is True and report["delivery_success"] is True
+    assert {s["name"]: s["status"] for s in report["stages"]} == dict.fromkeys(STAGES, "SUCCESS")
+    assert report["evaluation"]["box_delivered_to_person"] is True
+    np.testing.assert_allclose(report["evaluation"]["box_height_m"], 1.0, atol=0.01)  # held
+    assert report["time_to_grasp_s"] < report["time_to_deliver_s"] <= report["sim_time_s"]
+    hand = report["stages"][3]
+    assert hand["final_t_mm"] < 4.0 + 1e-6 and hand["final_r_deg"] < 3.0 + 1e-6
+    assert report["robot_stopped"] is True
+    assert not (out / "camera.gif").exists()
+    # the hand-over pose: 0.75 m +- 0.06 m of the tracked body centre, never nearer than the
+    # 0.5 m safety distance (the logged floor point lies ~0.1 m beyond the body centre)
+    ticks = [json.loads(line) for line in (out / "ticks.jsonl").read_text().splitlines()]
+    following = [t["eval"]["person_d"] for t in ticks if t["stage"] == "deliver"]
+    assert min(following) >= 0.5
+    taken = next(t for t in ticks if t["eval"]["taken"])
+    assert 0.7 <= taken["eval"]["person_d"] <= 0.95

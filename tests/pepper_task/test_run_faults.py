@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from pepper_task.config import Config
+from pepper_task.config import Config, DeliverySection
 from pepper_task.run_cmd import run_mission
 
 
@@ -158,4 +158,92 @@ def test_grasp_slip_during_lift_is_seen_by_vision_and_retried(tmp_path: Path) ->
     retry = _status_seen(ticks, "OpenHandRetry", "RUNNING")
     assert retry and retry[0] >= failed[0]
     assert report["retries_per_recovery"]["grasp"] >= 1
+    assert report["robot_stopped"] is True
+
+
+def _released(ticks: list[dict[str, Any]]) -> list[float]:
+    return _status_seen(ticks, "ReleaseBox", "RUNNING")
+
+
+@pytest.mark.slow
+def test_person_never_appearing_fails_stage_6_with_the_box_in_hand(tmp_path: Path) -> None:
+    """Nobody in the room: stages 1-5 succeed, the person search turns 0.25 of a turn
+    (0.4 rad/s: 3.93 s), stage 6 fails with the search's reason; nothing is released."""
+    out = tmp_path / "absent"
+    config = Config(delivery=DeliverySection(search_turns=0.25))
+    report = run_mission(
+        config,
+        seed=2,
+        out=out,
+        gif=False,
+        perception="truth",  # stages 1-5 are not under test here; stage 6 runs on depth
+        max_time=60.0,
+        world_overrides={"person": "absent"},
+    )
+    ticks = _ticks(out)
+    status = {s["name"]: s["status"] for s in report["stages"]}
+    assert status["close_and_lift"] == "SUCCESS" and status["deliver"] == "FAILURE"
+    assert report["success"] is False and report["failure_stage"] == "deliver"
+    assert "SearchPerson: person not found after searching for 3.9" in report["failure_reason"]
+    searching = _status_seen(ticks, "SearchPerson", "RUNNING")
+    np.testing.assert_allclose(searching[-1] - searching[0], 2 * math.pi * 0.25 / 0.4, atol=0.06)
+    assert _status_seen(ticks, "FollowPerson", "RUNNING") == []
+    assert _released(ticks) == []
+    assert report["evaluation"]["box_height_m"] > 0.8  # still in the hand
+    assert report["delivery_success"] is False and report["robot_stopped"] is True
+
+
+@pytest.mark.slow
+def test_person_lost_while_following_searches_then_fails_cleanly(tmp_path: Path) -> None:
+    """The person vanishes (moved 40 m away) 1 s into the follow: after the tracker's coast
+    time (1.5 s) the follow loop fails, the recovery searches (3/4 of a turn at 0.4 rad/s:
+    11.8 s; seed 0 finds the person 8 s into the first search), finds nobody, and
+    stage 6 fails; the base never drove towards the vanished person, nothing is released."""
+    from sim.person import PersonPath
+    from sim.person_scenarios import use_path
+
+    out = tmp_path / "lost"
+    state: dict[str, Any] = {}
+
+    def inject(root: Any, tick: int, ctx: dict[str, Any]) -> None:
+        t = ctx["robot"].time
+        if "follow_from" not in state:
+            if any(n.name == "FollowPerson" and n.status.name == "RUNNING" for n in root.iterate()):
+                state["follow_from"] = t
+            return
+        if "gone" not in state and t >= state["follow_from"] + 1.0:
+            use_path(ctx["world"], PersonPath(((-40.0, 40.0, 0.0),)))
+            state["gone"] = t
+        if "gone" in state and "coast_at" not in state:
+            if ctx["delivery"].follow.last_status.endswith(":coasting"):
+                state["coast_at"] = t
+        if "coast_at" in state and t >= state["coast_at"] + 0.6 and "odo" not in state:
+            state["odo"] = np.asarray(ctx["robot"].base_odometry(), dtype=float)[:2]
+        if "odo" in state:
+            odo = np.asarray(ctx["robot"].base_odometry(), dtype=float)[:2]
+            state["moved"] = max(state.get("moved", 0.0), float(np.hypot(*(odo - state["odo"]))))
+
+    config = Config(delivery=DeliverySection(search_turns=0.75))
+    report = run_mission(
+        config, seed=0, out=out, gif=False, perception="truth", max_time=60.0, on_tick=inject
+    )
+    ticks = _ticks(out)
+    assert "gone" in state
+    failed = _status_seen(ticks, "Person? follow", "FAILURE")
+    assert failed and state["gone"] < failed[0] <= state["gone"] + 1.5 + 0.2
+    again = _status_seen(ticks, "SearchPerson again", "RUNNING")
+    assert again and again[0] >= failed[0]
+    np.testing.assert_allclose(again[-1] - again[0], 2 * math.pi * 0.75 / 0.4, atol=0.06)
+    assert report["failure_stage"] == "deliver" and report["success"] is False
+    assert (
+        "FollowRecovery: recovery failed (SearchPerson again: person not found"
+        in (report["failure_reason"])
+    )
+    assert report["retries_per_recovery"]["follow"] == 0  # the recovery failed: no retry
+    # the first depth frame without the person flags "coasting" (<= 0.2 s), the base brakes
+    # (0.6 s), then it only turns: never towards the predicted person
+    assert state["gone"] < state["coast_at"] <= state["gone"] + 0.2
+    assert state["moved"] < 0.01  # [m]
+    assert _released(ticks) == []
+    assert report["evaluation"]["box_height_m"] > 0.8
     assert report["robot_stopped"] is True

@@ -20,7 +20,7 @@ def test_tree_command_writes_dot_and_text(tmp_path: Path, capsys, monkeypatch) -
     assert text.splitlines()[0] == "{-} Mission"
     for name in ("1 InitTracker", "2 BaseServo", "3 RaiseArm", "4 HandServo", "6 Deliver"):
         assert name in text
-    assert len(text.splitlines()) == 74 and text.endswith("ReleaseBox\n")  # a line per node
+    assert len(text.splitlines()) == 68 and text.endswith("ReleaseBox\n")  # a line per node
     dot = (tmp_path / "mission_tree.dot").read_text()
     assert dot.startswith("digraph") and "GraspRecovery" in dot and '"4 HandServo"' in dot
 

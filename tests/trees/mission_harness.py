@@ -48,7 +48,8 @@ class Record:
 
 def run_mission(fakes: Fakes, config: TreeConfig | None = None, max_time: float = 120.0) -> Record:
     reset_blackboard()
-    cfg = config or TreeConfig()
+    # default: the watched delivery (the fakes keep the box and the hand in view)
+    cfg = config or TreeConfig(watch_grasp_while_delivering=True)
     root = build_mission_tree(fakes.modules(), cfg)
     root.setup_with_descendants()
     commanders = [n for n in root.iterate() if isinstance(n, COMMANDING)]

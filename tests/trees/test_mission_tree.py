@@ -290,9 +290,20 @@ def test_unwatched_delivery_and_tick_rate() -> None:
 
 
 def test_tree_structure() -> None:
-    root = build_mission_tree(unwired_modules())
+    root = build_mission_tree(unwired_modules(), TreeConfig(watch_grasp_while_delivering=True))
     names = [n.name for n in root.iterate()]
     assert len(names) == len(set(names)) == 74  # 70 + KeepTracking{Box,Hand} lift/follow
+    # the default (unwatched delivery): no FollowAndVerify parallel, its trackers and monitor
+    unwatched = [n.name for n in build_mission_tree(unwired_modules()).iterate()]
+    assert set(names) - set(unwatched) == {
+        "FollowAndVerify",
+        "KeepTrackingBox follow",
+        "Box? follow",
+        "KeepTrackingHand follow",
+        "Markers? follow",
+        "BoxMovesWithHand follow",
+    }
+    assert len(unwatched) == 68
     assert [c.name for c in root.children] == [
         "1 InitTracker",
         "2 BaseServo",

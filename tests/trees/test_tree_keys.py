@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 
 from behaviours import keys
+from pepper_task.config import TreeConfig
 from trees.mission import build_mission_tree, unwired_modules
 
 
@@ -15,7 +16,7 @@ def test_keys_are_unique_namespaced_constants() -> None:
 
 
 def test_every_leaf_lists_the_keys_it_registers() -> None:
-    root = build_mission_tree(unwired_modules())
+    root = build_mission_tree(unwired_modules(), TreeConfig(watch_grasp_while_delivering=True))
     seen = 0
     for node in root.iterate():
         for client in node.blackboards:
