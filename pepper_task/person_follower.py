@@ -178,21 +178,25 @@ class PersonFollower:
         p_b = target.position_in_base(odomMb)
         v_b = target.velocity_in_base(odomMb)
         cmd = self.servo.step(p_b, v_b)
+        base_velocity = cmd.base_velocity
         if target.visible:
             status, reason = cmd.status, cmd.reason
             if status == "following":
                 reason = f"person {target.track_id} at {cmd.distance_m:.2f} m"
         else:
+            # Safety: a person who is not seen now may have walked towards the robot, so the
+            # prediction is only used to turn towards them, never to drive (no vx, vy).
             unseen = now - target.last_seen
             status = "coasting" if cmd.status != "too_close" else "too_close"
             reason = (
                 f"person {target.track_id} not seen for {unseen:.2f} s (grace "
-                f"{self.tracker.config.grace_period_s:.1f} s): following the prediction"
+                f"{self.tracker.config.grace_period_s:.1f} s): turning towards the prediction"
             )
+            base_velocity = (0.0, 0.0, float(cmd.base_velocity[2]))
         return FollowerStep(
             status,
             reason,
-            cmd.base_velocity,
+            base_velocity,
             now,
             target.track_id,
             p_b,
