@@ -209,7 +209,7 @@ class StageTimeouts(ConfigSection):
     init_tracker: float = 60.0  # stage 1: find the box, initialise the tracker
     base_servo: float = 90.0  # stage 2 (thesis: 27 s from 50 cm, section 7.2)
     raise_arm: float = 20.0  # stage 3: open-loop arm raise
-    hand_servo: float = 90.0  # stage 4 (thesis: 17-30 s, table 7.1)
+    hand_servo: float = 40.0  # stage 4 (thesis: 17-33 s, tables 7.1 and 8.1)
     close_and_lift: float = 20.0  # stage 5
     deliver: float = 180.0  # stage 6: find and follow the person, hand over
     reinit_tracker: float = 10.0  # re-initialising the box tracker inside stage 4
