@@ -36,6 +36,7 @@ from perception.roundel import (
     to_grey,
 )
 from perception.roundel_pose import (
+    EllipseModel,
     HandMarkerLayout,
     PoseFit,
     PoseRefinementConfig,
@@ -43,7 +44,6 @@ from perception.roundel_pose import (
     assign_identities,
     localise_roundels,
     pose_hypotheses,
-    predict_ellipses,
     refine_pose,
 )
 
@@ -169,6 +169,8 @@ class HandTracker:
         n = self.config.layout.n_markers
         self._thresholds = [AdaptiveThreshold() for _ in range(n)]
         self._search_threshold = AdaptiveThreshold()
+        self._outer_model: EllipseModel | None = None  # outer circles, for self.intrinsics.K
+        self._outer_model_cam: CameraIntrinsics | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -233,15 +235,24 @@ class HandTracker:
     def _predicted_ellipses(
         self, cMh: np.ndarray, ids: list[int]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Predicted outer-ellipse centres (N, 2) [px], extents (N,) [px], depths (N,) [m]."""
-        lay = self.config.layout
-        m, S, z = predict_ellipses(
-            cMh,
-            np.asarray(lay.centres, dtype=float)[ids],
-            np.full(len(ids), 0.5 * lay.outer_diameter),
-            self.intrinsics.K,
-        )
-        extent = 4.0 * np.sqrt(np.maximum(np.linalg.eigvalsh(S)[:, -1], 0.0))  # 2 a [px]
+        """Predicted outer-ellipse centres (N, 2) [px], extents (N,) [px], depths (N,) [m].
+
+        The extent is twice the major semi-axis, ``4 sqrt(lambda_max(S))`` with the larger
+        eigenvalue of the 2x2 covariance ``lambda_max = (a + c) / 2 + sqrt(((a - c) / 2)^2 + b^2)``.
+        """
+        if self._outer_model is None or self._outer_model_cam is not self.intrinsics:
+            lay = self.config.layout
+            self._outer_model = EllipseModel(
+                np.asarray(lay.centres, dtype=float),
+                np.full(lay.n_markers, 0.5 * lay.outer_diameter),
+                self.intrinsics.K,
+            )
+            self._outer_model_cam = self.intrinsics
+        m, S, z, _ = self._outer_model.predict(cMh)
+        m, S, z = m[ids], S[ids], z[ids]
+        a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
+        lam = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)  # [px^2]
+        extent = 4.0 * np.sqrt(np.maximum(lam, 0.0))  # 2 a [px]
         return m, extent, z
 
     def _gate(self, extent: float) -> float:
@@ -506,7 +517,9 @@ class HandTracker:
         centres = np.full((n, 2), np.nan)
         ids = sorted(found)
         centres[ids] = uv.T[ids]
-        m, ext, z = self._predicted_ellipses(fit.cMh, list(range(n)))
+        missing = [i for i in range(n) if i not in found]
+        if missing:  # where the fitted pose puts the roundels not found
+            m, ext, z = self._predicted_ellipses(fit.cMh, list(range(n)))
         for i in range(n):
             if i in found:
                 lowered = found[i].threshold < self._thresholds[i].value - 1.0

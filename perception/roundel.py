@@ -51,7 +51,9 @@ class RoundelDetectorConfig:
     centre_tol_abs_px: float = 2.0  # concentricity: absolute part [px]
     centre_tol_ratio: float = 0.1  # concentricity: fraction of the ring's extent
     circularity_tol: float = 0.2  # |4 pi sqrt(det S) / s - 1|
-    roi_margin: float = 0.6  # tracking window: ring extent times (1 + 2 margin) ...
+    # tracking window: ring extent times (1 + 2 margin) ... (0.45: a ring offset by the
+    # hand tracker's gate, 0.45 extent + 2 px, still lies inside the window)
+    roi_margin: float = 0.45
     roi_pad_px: int = 4  # ... plus this many pixels on each side
     max_candidates: int = 64  # dark segments examined per full-image search
 
@@ -143,15 +145,41 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
-def _moments(mask: np.ndarray, ox: int, oy: int) -> EllipseMoments | None:
-    """Centroid (in image coordinates) and covariance of a binary mask's pixels."""
-    mo = cv2.moments(mask, binaryImage=True)
+def _moments_from(mo: dict[str, float], ox: int, oy: int) -> EllipseMoments | None:
+    """Centroid (in image coordinates) and covariance from ``cv2.moments`` of a mask."""
     a = mo["m00"]
     if a <= 0:
         return None
     S = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / a
     return EllipseMoments(
         centre=np.array([mo["m10"] / a + ox, mo["m01"] / a + oy]), cov=S, area=float(a)
+    )
+
+
+def _filled_moments(
+    mo_a: dict[str, float], mo_b: dict[str, float], ox: int, oy: int
+) -> EllipseMoments | None:
+    """Moments of the union of two disjoint masks (ring and centre) from their own moments.
+
+    Areas add, the centroid is ``c = (a_a c_a + a_b c_b) / (a_a + a_b)`` and the second
+    moments about it follow from each mask's own (``mu``) by the parallel-axis theorem:
+    ``S = (mu_a + mu_b + a_a d_a d_a^T + a_b d_b d_b^T) / (a_a + a_b)``, ``d = c_* - c``.
+    """
+    a0, b0 = mo_a["m00"], mo_b["m00"]
+    if a0 <= 0 or b0 <= 0:
+        return None
+    n = a0 + b0
+    cx = (mo_a["m10"] + mo_b["m10"]) / n
+    cy = (mo_a["m01"] + mo_b["m01"]) / n
+    ax, ay = mo_a["m10"] / a0 - cx, mo_a["m01"] / a0 - cy
+    bx, by = mo_b["m10"] / b0 - cx, mo_b["m01"] / b0 - cy
+    sxx = (mo_a["mu20"] + mo_b["mu20"] + a0 * ax * ax + b0 * bx * bx) / n
+    sxy = (mo_a["mu11"] + mo_b["mu11"] + a0 * ax * ay + b0 * bx * by) / n
+    syy = (mo_a["mu02"] + mo_b["mu02"] + a0 * ay * ay + b0 * by * by) / n
+    return EllipseMoments(
+        centre=np.array([cx + ox, cy + oy]),
+        cov=np.array([[sxx, sxy], [sxy, syy]]),
+        area=float(n),
     )
 
 
@@ -166,19 +194,21 @@ def _examine(
     threshold: float,
     cfg: RoundelDetectorConfig,
 ) -> Roundel | None:
-    """Ring tests 2-4 on dark segment ``label`` of a window at image offset (ox, oy)."""
-    x, y, w, h, area = (int(v) for v in stat)
+    """Ring tests 2-4 on dark segment ``label`` of a window at image offset (ox, oy).
+
+    The white centre is the 4-connected non-dark segment at the centre of the ring's bounding
+    box, flood-filled (``cv2.floodFill``, which also gives its area and bounding box).
+    """
+    x, y, w, h, area = stat.tolist()
     if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
         return None
     if abs(cfg.outer_area_ratio * w * h / area - 1.0) > cfg.roundness_tol:
         return None
-    ring = labels[y : y + h, x : x + w] == label
-    white = (dark[y : y + h, x : x + w] == 0).view(np.uint8)
-    _, wl, ws, _ = cv2.connectedComponentsWithStats(white, connectivity=4)
-    li = int(wl[h // 2, w // 2])
-    if li == 0:
+    d = dark[y : y + h, x : x + w]
+    if d[h // 2, w // 2]:  # the centre of the ring's box is dark: no white centre
         return None
-    xi, yi, wi, hi, ai = (int(v) for v in ws[li])
+    white = 1 - d  # (h, w) uint8: 1 where not dark
+    ai, _, _, (xi, yi, wi, hi) = cv2.floodFill(white, None, (w // 2, h // 2), 2, 0, 0, 4)
     if xi == 0 or yi == 0 or xi + wi >= w or yi + hi >= h:  # not enclosed by the ring
         return None
     if ai < cfg.min_inner_area_px:
@@ -192,10 +222,12 @@ def _examine(
         return None
     if abs((yi + 0.5 * hi) - 0.5 * h) > cfg.centre_tol_abs_px + cfg.centre_tol_ratio * h:
         return None
-    centre = wl == li
-    filled = (ring | centre).view(np.uint8)
-    outer = _moments(filled, ox + x, oy + y)
-    inner = _moments(centre.view(np.uint8), ox + x, oy + y)
+    ring = (labels[y : y + h, x : x + w] == label).view(np.uint8)
+    centre = (white == 2).view(np.uint8)
+    mo_r = cv2.moments(ring, binaryImage=True)
+    mo_c = cv2.moments(centre, binaryImage=True)
+    outer = _filled_moments(mo_r, mo_c, ox + x, oy + y)
+    inner = _moments_from(mo_c, ox + x, oy + y)
     if outer is None or inner is None:
         return None
     S = outer.cov
@@ -207,8 +239,8 @@ def _examine(
         outer=outer,
         inner=inner,
         bbox=(ox + x, oy + y, ox + x + w, oy + y + h),
-        mean_outer=cv2.mean(g, ring.view(np.uint8))[0],
-        mean_inner=cv2.mean(g, centre.view(np.uint8))[0],
+        mean_outer=cv2.mean(g, ring)[0],
+        mean_inner=cv2.mean(g, centre)[0],
         threshold=float(threshold),
     )
 
@@ -220,11 +252,6 @@ def _segment(
     dark = (window < threshold).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=4)
     return dark, n, labels, stats
-
-
-def _touches_image_border(stat: np.ndarray, ox: int, oy: int, shape: tuple[int, int]) -> bool:
-    x, y, w, h = (int(v) for v in stat[:4])
-    return ox + x <= 0 or oy + y <= 0 or ox + x + w >= shape[1] or oy + y + h >= shape[0]
 
 
 def find_roundel_near(
@@ -264,21 +291,23 @@ def find_roundel_near(
         st = stats[1:]
         bc = st[:, :2] + 0.5 * st[:, 2:4] + (x0, y0)
         offset = np.hypot(bc[:, 0] - cu, bc[:, 1] - cv)
-        order = np.argsort(offset)
+        order = np.argsort(offset)[:4].tolist()
         grow = False
-        for j in order[:4]:
+        ww, wh = x1 - x0, y1 - y0
+        for j in order:
             if offset[j] > max_offset_px:
                 break
             s = st[j]
-            if s[4] < cfg.min_outer_area_px:
+            sx, sy, sw, sh, sa = s.tolist()
+            if sa < cfg.min_outer_area_px:
                 continue
-            if _touches_image_border(s, x0, y0, grey.shape):
+            # truncated by the image border
+            if x0 + sx <= 0 or y0 + sy <= 0 or x0 + sx + sw >= W or y0 + sy + sh >= H:
                 continue
-            at_edge = s[0] == 0 or s[1] == 0 or s[0] + s[2] >= x1 - x0 or s[1] + s[3] >= y1 - y0
-            if at_edge:
+            if sx == 0 or sy == 0 or sx + sw >= ww or sy + sh >= wh:  # at the window's edge
                 grow = True
                 continue
-            r = _examine(window, dark, labels, s, int(j) + 1, x0, y0, threshold, cfg)
+            r = _examine(window, dark, labels, s, j + 1, x0, y0, threshold, cfg)
             if r is not None:
                 return r
         if not grow:

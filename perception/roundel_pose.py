@@ -125,12 +125,11 @@ class PoseRefinementConfig:
     # quadratically: after a 0.5 mm / 0.03 deg step what remains is ~100 times smaller
     converged_step: float = 5e-4
     lm_lambda0: float = 1e-3
-    fd_step: float = 1e-6  # finite-difference step of the Jacobian [m, rad]
 
     def __post_init__(self) -> None:
         if min(self.w_outer_centre, self.w_inner_centre, self.w_outer_shape) < 0:
             raise ConfigError("pose refinement weights must be non-negative")
-        if self.max_iterations < 1 or self.fd_step <= 0 or self.step_tol <= 0:
+        if self.max_iterations < 1 or self.step_tol <= 0 or self.lm_lambda0 <= 0:
             raise ConfigError("invalid pose refinement stopping rule")
 
 
@@ -415,27 +414,118 @@ def predict_ellipses(
     return m, S, p[..., 2]
 
 
-def _perturbed(cMh: np.ndarray, eps: float) -> np.ndarray:
-    """(7, 4, 4): cMh and its 6 perturbations (t + eps e_k, R exp(eps e_k))."""
-    out = np.repeat(cMh[None], 7, axis=0)
-    for k in range(3):
-        out[1 + k, k, 3] += eps
-        w = np.zeros(3)
-        w[k] = eps
-        out[4 + k, :3, :3] = cMh[:3, :3] @ exp_rot(w)
-    return out
+# E_k = [e_k x e_1, e_k x e_2, 0] (3, 3, 3): dG / dw_k = K R E_k (see EllipseModel)
+_E_ROT = np.array(
+    [
+        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]],  # e_x x e_1 = 0, e_x x e_2 = e_z
+        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],  # e_y x e_1 = -e_z, e_y x e_2 = 0
+        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]],  # e_z x e_1 = e_y, e_z x e_2 = -e_x
+    ]
+)
+
+
+class EllipseModel:
+    """Predicted outer/inner ellipses of fixed plate circles, and their pose derivatives.
+
+    The circles are fixed (centres ``c_n`` (N, 2) [m] in the plate, radii ``rho_n`` [m]), so
+    their dual conics ``C*_n = c^ c^T - rho_n^2 diag(1, 1, 0)`` (``c^ = (x, y, 1)``) are
+    precomputed; a pose gives the homography ``G = K [r_1 r_2 t]`` and ``Q*_n = G C*_n G^T``.
+
+    The pose is perturbed as ``t <- t + delta_t``, ``R <- R exp([delta_w]_x)`` (the update of
+    :func:`refine_pose`), so ``dG = K [dr_1 dr_2 dt]`` with ``dt / dt_k = e_k`` and
+    ``dr_j / dw_k = R (e_k x e_j)``, and
+
+    .. math:: dQ^* = B + B^T, \\quad B = dG \\, C^* G^T, \\qquad
+              dm = (dQ^*_{1:2,3} - m \\, dq_{33}) / q_{33}, \\quad
+              4 \\, dS = dm \\, m^T + m \\, dm^T
+              - (dQ^*_{1:2,1:2} - Q^*_{1:2,1:2} dq_{33} / q_{33}) / q_{33}
+
+    (from ``m = Q*_{1:2,3} / q_33`` and ``4 S = m m^T - Q*_{1:2,1:2} / q_33``).
+    """
+
+    def __init__(self, circles_h: np.ndarray, radii: np.ndarray, K: np.ndarray) -> None:
+        c = np.asarray(circles_h, dtype=float)
+        rho2 = np.asarray(radii, dtype=float) ** 2
+        self.K = np.asarray(K, dtype=float)
+        self.ch = np.column_stack([c, np.ones(len(c))])  # (N, 3) homogeneous plate points
+        self.Cs = self.ch[:, :, None] * self.ch[:, None, :]  # (N, 3, 3) dual conics C*
+        self.Cs[:, 0, 0] -= rho2
+        self.Cs[:, 1, 1] -= rho2
+        # dG / dt_k = K e_k in the third column (constant)
+        self.dG_t = np.zeros((3, 3, 3))
+        self.dG_t[:, :, 2] = self.K.T
+
+    def predict(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
+        """Centres (N, 2) [px], covariances (N, 2, 2) [px^2], depths (N,) [m], and a cache.
+
+        The cache (intermediate products) is what :meth:`jacobian` needs at the same pose.
+        """
+        Mr = cMh[:3, [0, 1, 3]]  # [r_1 r_2 t]
+        G = self.K @ Mr  # (3, 3) plate-to-pixel homography
+        GC = G @ self.Cs  # (N, 3, 3)
+        Q = GC @ G.T  # (N, 3, 3) pixel dual conics
+        z = self.ch @ Mr[2]  # (N,) depth of the circle centres [m]
+        q33 = Q[:, 2, 2]
+        m = Q[:, :2, 2] / q33[:, None]
+        A = Q[:, :2, :2] / q33[:, None, None]
+        S = 0.25 * (m[:, :, None] * m[:, None, :] - A)
+        return m, S, z, (cMh, GC, m, A, q33)
+
+    def jacobian(self, cache: tuple) -> tuple[np.ndarray, np.ndarray]:
+        """``dm`` (N, 6, 2) [px / (m, rad)] and ``dS`` (N, 6, 2, 2) [px^2 / (m, rad)].
+
+        Parameters ordered ``(t_x, t_y, t_z, w_x, w_y, w_z)``; ``cache`` from :meth:`predict`.
+        """
+        cMh, GC, m, A, q33 = cache
+        dG = np.concatenate([self.dG_t, (self.K @ cMh[:3, :3]) @ _E_ROT])  # (6, 3, 3)
+        B = dG @ GC.transpose(0, 2, 1)[:, None]  # (N, 6, 3, 3): dG C* G^T
+        dQ = B + B.transpose(0, 1, 3, 2)
+        dq33 = dQ[:, :, 2, 2]  # (N, 6)
+        inv_q = (1.0 / q33)[:, None, None]
+        dm = (dQ[:, :, :2, 2] - m[:, None, :] * dq33[:, :, None]) * inv_q  # (N, 6, 2)
+        dA = (dQ[:, :, :2, :2] - A[:, None] * dq33[:, :, None, None]) * inv_q[..., None]
+        mdm = m[:, None, :, None] * dm[:, :, None, :]  # (N, 6, 2, 2): m dm^T
+        dS = 0.25 * (mdm + mdm.transpose(0, 1, 3, 2) - dA)
+        return dm, dS
+
+
+def predict_ellipses_jacobian(
+    cMh: np.ndarray,
+    circles_h: np.ndarray,
+    radii: np.ndarray,
+    K: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`predict_ellipses` for one pose with the derivatives of :class:`EllipseModel`.
+
+    ``cMh`` (4, 4); ``circles_h`` (N, 2) [m]; ``radii`` (N,) [m]. Returns ``m`` (N, 2) [px],
+    ``S`` (N, 2, 2) [px^2], depths ``z`` (N,) [m], ``dm`` (N, 2, 6) [px / (m, rad)] and ``dS``
+    (N, 2, 2, 6) [px^2 / (m, rad)], parameters ordered ``(t_x, t_y, t_z, w_x, w_y, w_z)``
+    (``t <- t + delta_t``, ``R <- R exp([delta_w]_x)``).
+    """
+    model = EllipseModel(circles_h, radii, K)
+    m, S, z, cache = model.predict(np.asarray(cMh, dtype=float))
+    dm, dS = model.jacobian(cache)
+    return m, S, z, dm.transpose(0, 2, 1), dS.transpose(0, 2, 3, 1)
 
 
 def _apply_step(cMh: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Pose update matching :func:`_perturbed`: t += delta[:3], R = R exp(delta[3:])."""
+    """Pose update of the fit: t += delta[:3], R = R exp(delta[3:])."""
     out = cMh.copy()
     out[:3, 3] += delta[:3]
     out[:3, :3] = cMh[:3, :3] @ exp_rot(delta[3:])
     return out
 
 
+_SHAPE = [0, 1, 3]  # entries (S_00, S_01, S_11) of a flattened 2x2 covariance
+_SHAPE_SCALE = np.array([1.0, np.sqrt(2.0), 1.0])  # so that the residual norm is |dS|_F
+
+
 class _FitProblem:
-    """Stacked measurements and the weighted residual function of the ellipse fit."""
+    """Stacked measurements and the weighted residuals (with their Jacobian) of the fit.
+
+    Residuals: ``w_c (m - m_meas)`` (2N, 2) then ``w_s (S_00, sqrt2 S_01, S_11) - ...``
+    (2N, 3), outer ellipses first, flattened.
+    """
 
     def __init__(
         self,
@@ -444,35 +534,42 @@ class _FitProblem:
         K: np.ndarray,
         cfg: PoseRefinementConfig,
     ) -> None:
-        ids = np.array([m.marker_id for m in measurements])
+        ids = [m.marker_id for m in measurements]
         n = len(ids)
         centres = np.asarray(layout.centres, dtype=float)[ids]
         self.n = n
-        self.K = K
+        self.K = np.asarray(K, dtype=float)
         self.circles = np.vstack([centres, centres])  # outer then inner (2N, 2)
-        self.radii = np.concatenate(
-            [np.full(n, 0.5 * layout.outer_diameter), np.full(n, 0.5 * layout.inner_diameter)]
-        )
+        self.radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
+        self.model = EllipseModel(self.circles, self.radii, self.K)
         ells = [m.outer for m in measurements] + [m.inner for m in measurements]
         self.m_meas = np.array([e.centre for e in ells])  # (2N, 2)
-        self.S_meas = np.array([e.cov for e in ells])  # (2N, 2, 2)
-        a = np.sqrt(2.0 * np.trace(self.S_meas, axis1=1, axis2=2))  # mean semi-axis [px]
-        wc = np.concatenate([np.full(n, cfg.w_outer_centre), np.full(n, cfg.w_inner_centre)])
-        ws = np.concatenate([np.full(n, cfg.w_outer_shape), np.full(n, cfg.w_inner_shape)])
-        self.wc = wc[:, None]
-        self.ws = (ws * 2.0 / np.maximum(a, 0.5))[:, None]
+        S_meas = np.array([e.cov for e in ells]).reshape(2 * n, 4)  # (2N, 4)
+        a = np.sqrt(2.0 * (S_meas[:, 0] + S_meas[:, 3]))  # mean semi-axis [px]
+        wc = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
+        ws = np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n)
+        self.wc = wc[:, None]  # (2N, 1)
+        self.ws3 = (ws * 2.0 / np.maximum(a, 0.5))[:, None] * _SHAPE_SCALE  # (2N, 3)
+        self.s_meas = S_meas[:, _SHAPE] * self.ws3  # (2N, 3) weighted
 
-    def residuals(self, poses: np.ndarray) -> np.ndarray:
-        """(P, 10 N) weighted residuals [px] for a batch of poses (P, 4, 4)."""
-        m, S, z = predict_ellipses(poses, self.circles, self.radii, self.K)
-        rc = (m - self.m_meas) * self.wc
-        dS = S - self.S_meas
-        rs = np.stack([dS[..., 0, 0], np.sqrt(2.0) * dS[..., 0, 1], dS[..., 1, 1]], -1) * self.ws
-        r = np.concatenate([rc.reshape(len(poses), -1), rs.reshape(len(poses), -1)], axis=1)
-        # a pose putting a marker behind the camera is invalid: make it very costly
-        bad = (z <= 1e-3).any(axis=1)
-        r[bad] = 1e6
-        return r
+    def residuals(self, cMh: np.ndarray) -> tuple[np.ndarray, tuple | None]:
+        """Weighted residuals (10 N,) [px] at one pose, and the cache for :meth:`jacobian`.
+
+        A pose putting a marker behind the camera is invalid: residuals 1e6, cache None.
+        """
+        m, S, z, cache = self.model.predict(cMh)
+        if z.min() <= 1e-3:
+            return np.full(10 * self.n, 1e6), None
+        rc = (m - self.m_meas) * self.wc  # (2N, 2)
+        rs = S.reshape(-1, 4)[:, _SHAPE] * self.ws3 - self.s_meas  # (2N, 3)
+        return np.concatenate([rc.ravel(), rs.ravel()]), cache
+
+    def jacobian(self, cache: tuple) -> np.ndarray:
+        """(10 N, 6) Jacobian of :meth:`residuals` w.r.t. ``(delta_t, delta_w)``."""
+        dm, dS = self.model.jacobian(cache)  # (2N, 6, 2), (2N, 6, 2, 2)
+        Jc = (dm * self.wc[:, :, None]).transpose(0, 2, 1).reshape(-1, 6)
+        Js = dS.reshape(len(dS), 6, 4)[:, :, _SHAPE] * self.ws3[:, None, :]
+        return np.concatenate([Jc, Js.transpose(0, 2, 1).reshape(-1, 6)])
 
 
 def refine_pose(
@@ -488,48 +585,47 @@ def refine_pose(
               + w_s^2 \\| 2 (S_{ik}(cMh) - \\hat S_{ik}) / a_{ik} \\|^2
 
     over markers ``i`` and their outer/inner boundary ``k``; ``m, S`` from
-    :func:`predict_ellipses`, the Jacobian by forward differences, the step solving
+    :func:`predict_ellipses`, the analytic Jacobian of
+    :func:`predict_ellipses_jacobian`, the step solving
     ``(J^T J + lambda diag(J^T J)) delta = -J^T r``.
     """
     cfg = cfg or PoseRefinementConfig()
     prob = _FitProblem(measurements, layout, intrinsics.K, cfg)
     cMh = np.asarray(cMh0, dtype=float).copy()
     lam = cfg.lm_lambda0
-    r0 = prob.residuals(_perturbed(cMh, cfg.fd_step))
-    cost = float(r0[0] @ r0[0])
+    r, cache = prob.residuals(cMh)
+    cost = float(r @ r)
     it = 0
-    done = False
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007 (reported below)
-        J = (r0[1:] - r0[0]).T / cfg.fd_step  # (nr, 6)
-        g = J.T @ r0[0]
+        if cache is None:  # the start puts a marker behind the camera
+            break
+        J = prob.jacobian(cache)
+        g = J.T @ r
         H = J.T @ J
+        dH = H.diagonal() + 1e-12  # (6,) the LM scaling diag(J^T J)
+        done = True
         for _ in range(6):
-            A = H + lam * np.diag(np.diag(H) + 1e-12)
+            A = H.copy()
+            A.flat[::7] += lam * dH
             try:
                 delta = -np.linalg.solve(A, g)
             except np.linalg.LinAlgError:
                 lam *= 10.0
                 continue
-            if np.linalg.norm(delta) < cfg.step_tol:
-                done = True
+            step = float(np.sqrt(delta @ delta))
+            if step < cfg.step_tol:
                 break
             cand = _apply_step(cMh, delta)
-            rc = prob.residuals(_perturbed(cand, cfg.fd_step))
-            c_new = float(rc[0] @ rc[0])
+            r_new, cache_new = prob.residuals(cand)
+            c_new = float(r_new @ r_new)
             if c_new <= cost:
-                done = (
-                    cost - c_new <= 1e-6 * cost + 1e-14
-                    or np.linalg.norm(delta) < cfg.converged_step
-                )
-                cMh, r0, cost = cand, rc, c_new
+                done = cost - c_new <= 1e-6 * cost + 1e-14 or step < cfg.converged_step
+                cMh, r, cache, cost = cand, r_new, cache_new, c_new
                 lam = max(lam * 0.3, 1e-9)
                 break
             lam *= 10.0
-        else:
-            done = True
         if done:
             break
-    r = r0[0]
     n = prob.n
     cres = (r[: 2 * n].reshape(n, 2)) / cfg.w_outer_centre if cfg.w_outer_centre > 0 else None
     if cres is None:
