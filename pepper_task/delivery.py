@@ -214,9 +214,11 @@ class HandoverFollowLaw:
       ``Z* = d_handover`` (0.75 m), speed capped; left again if the person walks off.
 
     ``converged`` (the leaf's SUCCESS) = approach phase, servo converged, person seen and still.
-    Safety: when the person is not seen in the newest frame the twist is rotation only
-    (``vx = min(vx, 0)``, ``vy = 0``: never towards a predicted position), and the servos stop
-    nearer than their safety distance. The head looks at the person:
+    Safety: when the person is not seen in the newest frame the translation is kept only if
+    it moves away from the predicted position (``(vx, vy) . p_b < 0``), else the twist is
+    rotation only; the servos back away from a person nearer than their safety distance or
+    walking to within it (:mod:`servo.follow`, status ``too_close`` / ``evading``).
+    The head looks at the person:
     ``dq_head = k (q*_head - q_head)`` with ``HeadYaw* = clip(bearing - yaw_0)`` (bearing of the
     person from the neck), ``HeadPitch*`` fixed.
     """
@@ -260,8 +262,8 @@ class HandoverFollowLaw:
         servo = self.approach if self.phase == "approach" else self.follow
         cmd = servo.step(bMp[:3, 3], obs.v_b if seen else None)
         vx, vy, wz = (float(v) for v in cmd.base_velocity)
-        if not seen:
-            vx, vy = min(vx, 0.0), 0.0  # never towards a person who is not seen right now
+        if not seen and vx * float(bMp[0, 3]) + vy * float(bMp[1, 3]) >= 0.0:
+            vx, vy = 0.0, 0.0  # never towards a person who is not seen now; away is allowed
         names = [j for j, _ in cfg.gaze]
         q = dict(zip(names, (float(v) for v in self.person.robot.joint_positions(names))))
         head = head_velocities(q, self.gaze_goal(bMp), cfg.gaze_gain, cfg.gaze_max_rps)

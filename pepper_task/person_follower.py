@@ -7,8 +7,9 @@ at every control step what it is doing and why (``status`` one of ``FOLLOWER_STA
 
 ==============  ===============================================================================
 ``searching``   nobody tracked yet: turn in place at ``search_wz_rps``
-``following``   servoing on the tracked person (also ``converged``, ``turning``, ``too_close``:
-                the follow servo's own statuses, :mod:`servo.follow`)
+``following``   servoing on the tracked person (also ``converged``, ``turning``, ``too_close``,
+                ``evading``: the follow servo's own statuses, :mod:`servo.follow`; the last
+                two back away from a person nearer than, or walking to within, 0.6 m)
 ``coasting``    the person was missed in the newest frames but is within the tracker's grace
                 period: servo on the Kalman prediction, which turns the robot to where the
                 person went and so reacquires them
@@ -41,6 +42,7 @@ FOLLOWER_STATUSES = (
     "converged",
     "turning",
     "too_close",
+    "evading",
     "coasting",
     "lost",
     "not_found",
@@ -87,6 +89,20 @@ def odometry_pose(xyyaw: np.ndarray) -> np.ndarray:
     M[:2, :2] = [[c, -s], [s, c]]
     M[:2, 3] = [float(xyyaw[0]), float(xyyaw[1])]
     return M
+
+
+def retreat_only(
+    base_velocity: tuple[float, float, float], person_b: np.ndarray
+) -> tuple[float, float, float]:
+    """Keep the translation of ``(vx, vy, wz)`` only if it moves away from ``person_b``.
+
+    ``(vx, vy) . p_b < 0`` (strictly away from the person's position, base frame): kept as is;
+    otherwise only the rotation ``wz`` is kept.
+    """
+    vx, vy, wz = (float(v) for v in base_velocity)
+    if vx * float(person_b[0]) + vy * float(person_b[1]) < 0.0:
+        return (vx, vy, wz)
+    return (0.0, 0.0, wz)
 
 
 class PersonFollower:
@@ -185,14 +201,17 @@ class PersonFollower:
                 reason = f"person {target.track_id} at {cmd.distance_m:.2f} m"
         else:
             # Safety: a person who is not seen now may have walked towards the robot, so the
-            # prediction is only used to turn towards them, never to drive (no vx, vy).
+            # prediction is never driven towards; it is only turned to, or backed away from
+            # (the servo's too_close / evading retreat, v . p_b <= 0).
             unseen = now - target.last_seen
-            status = "coasting" if cmd.status != "too_close" else "too_close"
+            status = cmd.status if cmd.status in ("too_close", "evading") else "coasting"
             reason = (
                 f"person {target.track_id} not seen for {unseen:.2f} s (grace "
                 f"{self.tracker.config.grace_period_s:.1f} s): turning towards the prediction"
             )
-            base_velocity = (0.0, 0.0, float(cmd.base_velocity[2]))
+            if status != "coasting":
+                reason = f"{reason}; {cmd.reason}"
+            base_velocity = retreat_only(cmd.base_velocity, p_b)
         return FollowerStep(
             status,
             reason,

@@ -22,10 +22,32 @@ own motion (from the Kalman filter; zero if unknown); it removes the lag of a pr
 behind a walking person. ``lambda`` is ViSP's adaptive gain
 ``lambda(|e|) = (l0 - linf) exp(-l0' |e| / (l0 - linf)) + linf`` (visp_naoqi: 1.0, 0.8, 7).
 
-Safety and limits: the twist is scaled uniformly into the base limits (|v| <= 0.55 m/s,
-|wz| <= 2 rad/s: Pepper's base), the twist is zero when the person is nearer than
-``safety_distance_m`` (status ``too_close``), and a person outside the virtual camera's field
-(``|bearing| > max_bearing_deg``, or behind) is first turned to in place (status ``turning``).
+Limits: the twist is scaled uniformly into the base limits (|v| <= 0.55 m/s, |wz| <= 2 rad/s:
+Pepper's base), and a person outside the virtual camera's field (``|bearing| >
+max_bearing_deg``, or behind) is first turned to in place (status ``turning``).
+
+Safety (issue #6): a person may walk at up to 1 m/s, faster than the base can reverse, so
+backing off along the line of sight alone cannot keep ``d_s = safety_distance_m``. Every
+command is checked against the person's predicted closest approach: with the relative
+velocity ``r = w - v`` (person velocity ``w``, nominal base velocity ``v``, rotation ignored),
+
+    t* = clip(-p.r / |r|^2, 0, T),       d_pred = |p + r t*|,
+
+and the nominal twist is replaced by an evasion when ``d < d_s`` or (the person approaches at
+more than ``evade_min_speed_mps`` and ``d_pred < d_s + evade_margin_m``). The evasion moves
+at the base's full speed ``s`` partly along the person's walking direction ``w^`` and partly
+along ``n^``, the normal from the person's line to the robot::
+
+    v = a w^ + sqrt(s^2 - a^2) n^,        a = min(s^2 / |w|, |w|, s)
+
+For ``s < |w|`` this is the direction that maximises the passing distance
+(``d_min = d sin(asin(s / |w|))`` for a robot on the person's line); for ``s >= |w|`` the gap
+along the line is held and the rest of the speed steps aside. Without a walking person
+(``|w|`` below ``evade_min_speed_mps``) it is a straight retreat ``v = -s p^``. Both have
+``v . p <= 0``: never towards the person. The base keeps turning towards the person
+(``wz = turn_gain * bearing``) so the camera keeps them. With ``allow_reverse = False`` a
+person nearer than ``d_s`` stops the base instead (visp_naoqi's behaviour). Status
+``too_close`` (nearer than ``d_s``) or ``evading``.
 """
 
 from __future__ import annotations
@@ -37,7 +59,7 @@ import numpy as np
 
 from pepper_task.errors import ConfigError
 
-FOLLOW_STATUSES = ("following", "converged", "turning", "too_close", "invalid")
+FOLLOW_STATUSES = ("following", "converged", "turning", "too_close", "evading", "invalid")
 
 
 @dataclass(frozen=True)
@@ -58,6 +80,9 @@ class FollowConfig:
     turn_gain: float = 1.5  # wz = turn_gain * bearing while turning [1/s]
     converged_distance_m: float = 0.05  # |d - Z*| below this ...
     converged_bearing_deg: float = 5.0  # ... and |bearing| below this: converged
+    evade_horizon_s: float = 2.0  # T: look-ahead of the closest-approach check [s]
+    evade_margin_m: float = 0.15  # evade when the predicted approach is within d_s + this [m]
+    evade_min_speed_mps: float = 0.15  # a person approaching slower than this does not trigger
 
     def __post_init__(self) -> None:
         if not 0.0 < self.safety_distance_m < self.desired_distance_m:
@@ -71,6 +96,8 @@ class FollowConfig:
             raise ConfigError("follow: limits and turn gain must be > 0")
         if not 0.0 < self.max_bearing_deg < 90.0:
             raise ConfigError("follow: max_bearing_deg must be in (0, 90)")
+        if min(self.evade_horizon_s, self.evade_min_speed_mps) <= 0.0 or self.evade_margin_m < 0:
+            raise ConfigError("follow: evade horizon and speed must be > 0, margin >= 0")
 
     def gain(self, error_norm: float) -> float:
         """Adaptive gain ``lambda(|e|)`` (ViSP ``vpAdaptiveGain``)."""
@@ -126,7 +153,6 @@ class FollowServo:
         ``velocity_b``: the person's own velocity (not relative to the robot) in base axes,
         (2,)/(3,) [m/s], or None.
         """
-        cfg = self.config
         p = np.asarray(person_b, dtype=float)
         if p.shape == (4, 4):
             p = p[:3, 3]
@@ -134,10 +160,21 @@ class FollowServo:
         if p.size < 2 or not np.all(np.isfinite(p[:2])):
             return self._stop(math.nan, math.nan, "invalid", f"person position {p} not finite")
         px, py = float(p[0]), float(p[1])
+        w = np.zeros(2)  # (2,) person velocity [m/s], base axes; zero if unknown
+        if velocity_b is not None:
+            wv = np.asarray(velocity_b, dtype=float).ravel()
+            if wv.size >= 2 and np.all(np.isfinite(wv[:2])):
+                w = wv[:2].copy()
+        nominal = self._nominal(px, py, w if velocity_b is not None else None)
+        return self._keep_clear(np.array([px, py]), w, nominal)
+
+    def _nominal(self, px: float, py: float, w: np.ndarray | None) -> FollowCommand:
+        """The follow law without the safety check (``w``: person velocity or None)."""
+        cfg = self.config
         d = math.hypot(px, py)
         bearing = math.atan2(py, px)
-        if d < cfg.safety_distance_m:
-            return self._stop(d, bearing, "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m")
+        if px <= 0.0 and abs(bearing) <= math.radians(cfg.max_bearing_deg):
+            return self._stop(d, bearing, "too_close", "person at the base origin")
         if abs(bearing) > math.radians(cfg.max_bearing_deg):
             wz = float(np.clip(cfg.turn_gain * bearing, -cfg.max_angular_rps, cfg.max_angular_rps))
             return FollowCommand(
@@ -156,10 +193,8 @@ class FollowServo:
         if not cfg.allow_reverse and e[1] < 0.0:
             e[1] = 0.0  # visp_naoqi: Z = Z* when nearer and not reversing
         dsdt = np.zeros(2)
-        if cfg.feedforward and velocity_b is not None:
-            w = np.asarray(velocity_b, dtype=float).ravel()
-            if w.size >= 2 and np.all(np.isfinite(w[:2])):
-                dsdt = np.array([(py * w[0] - px * w[1]) / (px * px), w[0] / px])
+        if cfg.feedforward and w is not None:
+            dsdt = np.array([(py * w[0] - px * w[1]) / (px * px), w[0] / px])
         L = self.interaction_matrix(x, Z)
         lam = cfg.gain(float(np.linalg.norm(e)))
         rhs = -(lam * e + dsdt)
@@ -182,6 +217,64 @@ class FollowServo:
             bearing,
             e,
             "converged" if done else "following",
+        )
+
+    def closest_approach(self, p: np.ndarray, r: np.ndarray) -> float:
+        """Predicted closest distance [m] of ``p + r t``, ``t in [0, T]`` (module docstring)."""
+        rr = float(r @ r)
+        t = 0.0 if rr < 1e-12 else min(max(-float(p @ r) / rr, 0.0), self.config.evade_horizon_s)
+        return float(np.linalg.norm(p + r * t))
+
+    def evasion_velocity(self, p: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(2,) [m/s] evasive base velocity ``a w^ + sqrt(s^2 - a^2) n^`` (module docstring)."""
+        cfg = self.config
+        s = cfg.max_linear_mps
+        d = float(np.linalg.norm(p))
+        p_hat = p / d if d > 1e-9 else np.array([1.0, 0.0])
+        vp = float(np.linalg.norm(w))
+        if vp < cfg.evade_min_speed_mps or float(w @ p_hat) >= 0.0:
+            return -s * p_hat  # not walking at the robot: straight retreat
+        w_hat = w / vp
+        o = -p - float(-p @ w_hat) * w_hat  # offset of the robot from the person's line
+        if float(np.linalg.norm(o)) > 1e-6:
+            n_hat = o / float(np.linalg.norm(o))
+        else:
+            n_hat = np.array([-w_hat[1], w_hat[0]])  # on the line: step to the walker's left
+        a = min(s * s / vp, vp, s)
+        return a * w_hat + math.sqrt(max(s * s - a * a, 0.0)) * n_hat
+
+    def _keep_clear(self, p: np.ndarray, w: np.ndarray, nominal: FollowCommand) -> FollowCommand:
+        """Replace ``nominal`` by an evasion when the person is or will be too near."""
+        cfg = self.config
+        d = float(np.linalg.norm(p))
+        bearing = nominal.bearing_rad
+        too_close = d < cfg.safety_distance_m
+        if not cfg.allow_reverse:
+            if too_close:
+                return self._stop(d, bearing, "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m")
+            return nominal
+        p_hat = p / d if d > 1e-9 else np.array([1.0, 0.0])
+        closing = -float(w @ p_hat)  # [m/s] the person's own speed towards the robot
+        v_nom = np.array(nominal.base_velocity[:2])
+        d_pred = self.closest_approach(p, w - v_nom)
+        clear = cfg.safety_distance_m + cfg.evade_margin_m
+        if not too_close and (closing < cfg.evade_min_speed_mps or d_pred >= clear):
+            return nominal
+        v = self.evasion_velocity(p, w)
+        wz = float(np.clip(cfg.turn_gain * bearing, -cfg.max_angular_rps, cfg.max_angular_rps))
+        if too_close:
+            status, reason = "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m: backing off"
+        else:
+            status = "evading"
+            reason = f"person approaching at {closing:.2f} m/s, predicted {d_pred:.2f} m"
+        return FollowCommand(
+            (float(v[0]), float(v[1]), wz),
+            d,
+            d - cfg.desired_distance_m,
+            bearing,
+            np.zeros(2),
+            status,
+            reason,
         )
 
     def _limit(self, u: np.ndarray) -> np.ndarray:

@@ -99,8 +99,12 @@ def test_limits_safety_turning_and_invalid_input() -> None:
         math.hypot(4, 0.8) - 1.2
     )
 
-    close = servo.step(np.array([0.5, 0.1, 0.0]))
-    assert close.status == "too_close" and close.base_velocity == (0.0, 0.0, 0.0)
+    close = servo.step(np.array([0.5, 0.1, 0.0]))  # nearer than 0.6 m: backs straight away
+    assert close.status == "too_close"
+    p_hat = np.array([0.5, 0.1]) / math.hypot(0.5, 0.1)
+    np.testing.assert_allclose(close.base_velocity[:2], -0.55 * p_hat, atol=1e-12)
+    stop = FollowServo(FollowConfig(allow_reverse=False)).step(np.array([0.5, 0.1, 0.0]))
+    assert stop.status == "too_close" and stop.base_velocity == (0.0, 0.0, 0.0)
 
     behind = servo.step(np.array([-1.0, 1.0, 0.0]))
     assert behind.status == "turning" and behind.base_velocity[:2] == (0.0, 0.0)
