@@ -30,7 +30,7 @@ import py_trees
 from py_trees.common import Status
 
 from pepper_task.config import Config, WorldSection, load_config
-from pepper_task.errors import ConfigError, PepperTaskError
+from pepper_task.errors import ConfigError
 
 METHODS = ("pbvs6", "pbvs5", "openloop")
 HELP = "run the whole fetch-and-deliver mission headless and write a report"
@@ -568,7 +568,10 @@ def _run_mission(
         "ticks": outcome.ticks if outcome is not None else None,
     }
     world.close()
+    report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     if write:
+        # The report first, so that a failing plot or GIF never loses it; then again with them.
+        (out / "report.json").write_text(json.dumps(report, indent=2))
         from pepper_task.plots import write_plots
 
         try:
@@ -578,9 +581,11 @@ def _run_mission(
         if recorder.frames:
             from pepper_task.video import write_gif
 
-            write_gif(out / "camera.gif", recorder.frames)
-    report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
-    if write:
+            try:
+                write_gif(out / "camera.gif", recorder.frames)
+            except Exception as exc:
+                report["gif_error"] = str(exc)
+        report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
         (out / "report.json").write_text(json.dumps(report, indent=2))
     return report
 
@@ -605,10 +610,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(args: argparse.Namespace) -> int:
     """Run, print a summary, exit 0 delivered / 1 failed."""
-    try:
-        report = run(args)
-    except (ConfigError, PepperTaskError):
-        raise
+    report = run(args)
     print(
         f"pepper-task run: {'SUCCESS' if report['success'] else 'FAILURE'} in "
         f"{report['sim_time_s']:.1f} s sim, {report['wall_time_s']:.1f} s wall"
