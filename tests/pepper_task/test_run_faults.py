@@ -247,3 +247,43 @@ def test_person_lost_while_following_searches_then_fails_cleanly(tmp_path: Path)
     assert _released(ticks) == []
     assert report["evaluation"]["box_height_m"] > 0.8
     assert report["robot_stopped"] is True
+
+
+@pytest.mark.slow
+def test_light_halved_mid_base_servo_then_doubled_mid_hand_servo_still_grasps(
+    tmp_path: Path,
+) -> None:
+    """The room light is halved 1 s into the base servo and set to twice the episode's
+    light 1 s into the hand servo: the box tracker keeps (or regains) tracking after each
+    change, both servo stages succeed, the box is grasped and the robot ends stopped."""
+    out = tmp_path / "light"
+    state: dict[str, Any] = {}
+
+    def running(root: Any, name: str) -> bool:
+        return any(n.name == name and n.status.name == "RUNNING" for n in root.iterate())
+
+    def inject(root: Any, tick: int, ctx: dict[str, Any]) -> None:
+        world, t = ctx["world"], ctx["robot"].time
+        if "light0" not in state:
+            state["light0"] = world.light_factor
+        for stage, node, factor in (("base", "ServoBase", 0.5), ("hand", "ServoHand", 2.0)):
+            if f"{stage}_from" not in state and running(root, node):
+                state[f"{stage}_from"] = t
+            if f"{stage}_from" in state and f"{stage}_light" not in state:
+                if t >= state[f"{stage}_from"] + 1.0:
+                    world.set_light(state["light0"] * factor)
+                    state[f"{stage}_light"] = t
+
+    report = run_mission(Config(), seed=1, out=out, gif=False, max_time=45.0, on_tick=inject)
+    ticks = _ticks(out)
+    assert "base_light" in state and "hand_light" in state
+    # tracking after each change: the box tracker leaf of that stage succeeds again
+    base_ok = [t for t in _status_seen(ticks, "Box? base", "SUCCESS") if t > state["base_light"]]
+    hand_ok = [t for t in _status_seen(ticks, "Box? hand", "SUCCESS") if t > state["hand_light"]]
+    assert base_ok and base_ok[0] <= state["base_light"] + 2.0
+    assert hand_ok and hand_ok[0] <= state["hand_light"] + 2.0
+    assert _status_seen(ticks, "ServoBase", "RUNNING")[-1] > state["base_light"]
+    status = {s["name"]: s["status"] for s in report["stages"]}
+    assert status["base_servo"] == "SUCCESS" and status["hand_servo"] == "SUCCESS"
+    assert report["grasp_success"] is True
+    assert report["robot_stopped"] is True

@@ -27,6 +27,7 @@ from tree_fakes import (
     PERSON_VISIBLE,
     FakeGraspMonitor,
     FakeRobot,
+    Fakes,
     FakeServo,
     make_fakes,
 )
@@ -317,3 +318,66 @@ def test_tree_structure() -> None:
     cfg = TreeConfig(timeouts=dataclasses.replace(StageTimeouts(), base_servo=12.5))
     root = build_mission_tree(unwired_modules(), cfg)
     assert next(n for n in root.iterate() if n.name == "2 BaseServo").duration == 12.5
+
+
+def _stall(fakes: Fakes, stage: str) -> None:
+    """Keep the leaf of ``stage`` RUNNING for ever."""
+    if stage == "init_tracker":
+        fakes.box.set_return(BOX_NOT_IN_VIEW)
+        fakes.box_search.duration = 1e6  # [s] the search never ends
+    elif stage == "base_servo":
+        fakes.base_servo.converge_after = None
+    elif stage == "raise_arm":
+        fakes.raise_arm.duration = 1e6
+    elif stage == "hand_servo":
+        fakes.hand_servo.converge_after = None
+    elif stage == "close_and_lift":
+        fakes.lift.duration = 1e6
+    else:
+        fakes.follow.converge_after = None
+
+
+# stage -> (its node, the leaf kept RUNNING, tick at which the stage starts in NOMINAL)
+STALLED = {
+    "init_tracker": ("1 InitTracker", "SearchBox", 0),
+    "base_servo": ("2 BaseServo", "ServoBase", 0),
+    "raise_arm": ("3 RaiseArm", "RaiseArm", 9),
+    "hand_servo": ("4 HandServo", "ServoHand", 49),
+    "close_and_lift": ("5 CloseAndLift", "Lift", 58),
+    "deliver": ("6 Deliver", "FollowPerson", 98),
+}
+
+
+@pytest.mark.parametrize("stage", STAGES)
+def test_each_stage_times_out_on_sim_time_and_stops_the_robot(stage: str) -> None:
+    """The stage's leaf stays RUNNING past a 2.5 s budget: that stage fails with the
+    timeout's reason on the tick its budget ends, no later stage runs, robot stopped."""
+    fakes = make_fakes()
+    _stall(fakes, stage)
+    budget = 2.5  # [s] = 50 ticks at 20 Hz
+    cfg = TreeConfig(
+        timeouts=dataclasses.replace(StageTimeouts(), **{stage: budget}),
+        retries=StageRetries(grasp=0),
+        watch_grasp_while_delivering=True,
+    )
+    record = run_mission(fakes, cfg)
+    check_common(record)
+    node, leaf, start = STALLED[stage]
+    out = record.outcome
+    assert out.status == F and not out.succeeded
+    assert out.timeouts[stage] == 1
+    assert {k: v for k, v in out.timeouts.items() if k != stage} == dict.fromkeys(
+        set(out.timeouts) - {stage}, 0
+    )
+    assert f"{node}: timed out after {budget:.2f} s" in out.reason
+    failed = record.first_tick(node, F)
+    # the stage started on tick `start`; the budget is 50 ticks of sim time
+    np.testing.assert_allclose(record.times[failed] - record.times[start], budget, atol=1e-9)
+    assert record.rows[failed - 1][leaf] == R  # kept running until the budget ran out
+    assert record.rows[-1][leaf] in (I, F)  # pre-empted by the timeout
+    assert record.rows[-1]["Mission"] == F
+    later = [n for n, *_ in STALLED.values()][STAGES.index(stage) + 1 :]
+    assert all(record.rows[-1][n] == I for n in later)
+    assert fakes.robot.is_stopped()
+    if stage in ("close_and_lift", "deliver"):
+        assert fakes.robot.hand_commands == [0.0, 1.0]  # closed, never released
