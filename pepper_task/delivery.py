@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -55,6 +55,7 @@ from servo.ik import JointMove, MoveCommand, posture_move
 from servo.kinematics import KinematicModel
 from servo.model_protocol import BASE_FRAME
 from sim.interface import RobotInterface
+from trees.mission import MissionModules
 
 HEAD_JOINTS: tuple[str, str] = ("HeadYaw", "HeadPitch")
 TOP_CAMERA_FRAME = "CameraTop_optical"
@@ -420,6 +421,18 @@ class DeliveryModules:
     present: JointMove  # -> MissionModules.present
     retract: JointMove | ConfirmedRetract  # -> MissionModules.retract
     config: DeliveryConfig
+
+    def into(self, modules: MissionModules, **others: object) -> MissionModules:
+        """``modules`` with its stage-6 modules replaced by these (and any ``others`` given)."""
+        return replace(
+            modules,
+            person_tracker=self.person_tracker,
+            follow=self.follow,
+            person_search=self.person_search,
+            present=self.present,
+            retract=self.retract,
+            **others,
+        )
 
 
 def build_delivery_modules(

@@ -23,7 +23,7 @@ import sys
 import time
 import traceback
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import py_trees
@@ -31,6 +31,9 @@ from py_trees.common import Status
 
 from pepper_task.config import Config, WorldSection, load_config
 from pepper_task.errors import ConfigError
+
+if TYPE_CHECKING:
+    from servo.kinematics import CalibrationError
 
 METHODS = ("pbvs6", "pbvs5", "openloop")
 HELP = "run the whole fetch-and-deliver mission headless and write a report"
@@ -288,6 +291,17 @@ class _GraspWatch:
             self.since = None
 
 
+def controller_calibration(seed: int, scale: float) -> CalibrationError:
+    """The calibration error of the controller's model in the mission of ``seed``.
+
+    One seeded draw (its own stream, independent of the world's), shared by ``pepper-task run``
+    and the benchmarks so that a trial's controller is the one the mission would have.
+    """
+    from servo.kinematics import CalibrationError
+
+    return CalibrationError.sample(np.random.default_rng([seed, 11]), scale)
+
+
 def run_mission(
     config: Config,
     seed: int,
@@ -363,7 +377,7 @@ def _run_mission(
     from pepper_task.modules import build_modules
     from perception.hand_tracker import HandTracker
     from servo.frames import inv, pose_error
-    from servo.kinematics import CalibrationError, KinematicModel
+    from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
@@ -375,8 +389,7 @@ def _run_mission(
     robot = SimRobot(world)
     truth = GroundTruth(world)  # evaluation only (and the --perception truth test mode)
     handover = PersonHandover(world)
-    rng = np.random.default_rng([seed, 11])
-    model = KinematicModel(CalibrationError.sample(rng, config.world.calibration_scale))
+    model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
     servo = config.servo
     if perception == "truth":
         from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
@@ -389,23 +402,12 @@ def _run_mission(
         box_tracker = BoxTracker()
         hand_tracker = HandTracker(robot.camera_intrinsics("CameraBottom"))
     mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=method)
-    from dataclasses import replace
-
     # stage 6 (pepper_task/delivery.py); the retract's vision release check is left out: its
     # top-camera box tracking was verified with the truth test mode only
     delivery = build_delivery_modules(
         robot, model, box_tracker=None, config=config.delivery.delivery_config()
     )
-    modules = replace(
-        mission.modules,
-        person_tracker=delivery.person_tracker,
-        follow=delivery.follow,
-        person_search=delivery.person_search,
-        present=delivery.present,
-        retract=delivery.retract,
-        open_loop_reach=mission.open_loop,
-        look=mission.look,
-    )
+    modules = delivery.into(mission.modules, open_loop_reach=mission.open_loop, look=mission.look)
     reset_blackboard()
     root = build_mission_tree(modules, config.tree, open_loop=method == "openloop")
     root.setup_with_descendants()

@@ -160,15 +160,12 @@ def calibration_error(report: Mapping[str, Any], trial: MissionTrial) -> tuple[f
     report's ``calibration`` summary; then the value is :func:`hand_error_at_camera_mm`.
     Otherwise the report's largest joint offset [deg] is used.
     """
-    import numpy as np
 
     from pepper_task import run_cmd
-    from servo.kinematics import CalibrationError
 
     summary = report.get("calibration")
     try:
-        rng = np.random.default_rng([trial.seed, 11])
-        cal = CalibrationError.sample(rng, trial.config.world.calibration_scale)
+        cal = run_cmd.controller_calibration(trial.seed, trial.config.world.calibration_scale)
         if isinstance(summary, Mapping) and run_cmd.calibration_summary(cal) == dict(summary):
             return round(hand_error_at_camera_mm(cal, trial.config.servo), 3), "mm"
     except (AttributeError, TypeError, ValueError, PepperTaskError):

@@ -165,7 +165,6 @@ def run_delivery_trial(
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()
-    from dataclasses import replace
 
     import py_trees
 
@@ -173,9 +172,9 @@ def run_delivery_trial(
     from pepper_task.config import load_config
     from pepper_task.delivery import build_delivery_modules
     from pepper_task.modules import VisionGraspMonitor, build_modules
-    from pepper_task.run_cmd import make_world
+    from pepper_task.run_cmd import controller_calibration, make_world
     from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
-    from servo.kinematics import CalibrationError, KinematicModel
+    from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
@@ -193,23 +192,16 @@ def run_delivery_trial(
         grasp = scripted_grasp(robot, truth)  # set-up: the box lifted in the right hand
         robot.teleport(dict(getattr(config.servo, "head_posture", ())))  # after stages 1-5
         # the controller's model, drawn as pepper-task run draws it
-        rng = np.random.default_rng([seed, 11])
-        model = KinematicModel(CalibrationError.sample(rng, config.world.calibration_scale))
+        model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
         mission = build_modules(
             robot, model, config.servo, TruthBoxTracker(truth), TruthHandTracker(truth)
         )
         delivery = build_delivery_modules(
             robot, model, box_tracker=None, config=config.delivery.delivery_config()
         )
-        modules = replace(
-            mission.modules,
-            person_tracker=delivery.person_tracker,
-            follow=delivery.follow,
-            person_search=delivery.person_search,
-            present=delivery.present,
-            retract=delivery.retract,
-            # the grasp watch's reference: the scripted grasp, taken at the first comparison
-            grasp_monitor=VisionGraspMonitor(oMhd=None, box=mission.box),
+        # the grasp watch's reference: the scripted grasp, taken at the first comparison
+        modules = delivery.into(
+            mission.modules, grasp_monitor=VisionGraspMonitor(oMhd=None, box=mission.box)
         )
         tree = build_mission_tree(modules, tree_cfg)
         stage6 = next(c for c in tree.children if c.name == "6 Deliver")
