@@ -2,20 +2,14 @@
 
 from __future__ import annotations
 
-import py_trees
 from py_trees.common import Status
 
 from behaviours import keys
-from behaviours.common import (
-    check_contract,
-    finite_pose,
-    read,
-    register,
-    write,
-)
+from behaviours.common import read, write
 from behaviours.contracts import BOX_STATUSES, BoxTracker
+from behaviours.frame_tracker import FrameTrackerLeaf, sanitise
 from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
+from sim.interface import CameraFrame
 
 _KEYS = (
     keys.BOX_STATUS,
@@ -27,7 +21,7 @@ _KEYS = (
 )
 
 
-class TrackBox(py_trees.behaviour.Behaviour):
+class TrackBox(FrameTrackerLeaf):
     """Run the box tracker on each new frame; SUCCESS while the box is tracked.
 
     Each camera frame is processed once (the frame counter is shared on the blackboard, so
@@ -43,37 +37,12 @@ class TrackBox(py_trees.behaviour.Behaviour):
     ``/box/reason``, ``/box/stamp``, ``/box/seq``.
     """
 
-    def __init__(
-        self,
-        name: str,
-        robot: RobotInterface,
-        tracker: BoxTracker,
-        camera: str = "CameraBottom",
-        max_age: float = 1.0,  # [s] sim time
-    ) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.tracker = tracker
-        self.camera = camera
-        self.max_age = max_age
-        self.bb = register(self, write=_KEYS)
+    CONTRACT = BoxTracker
+    KEYS = _KEYS
+    SEQ_KEY = keys.BOX_SEQ
+    STAMP_KEY = keys.BOX_STAMP
 
-    def setup(self, **kwargs: object) -> None:
-        """Check that the tracker fits :class:`~behaviours.contracts.BoxTracker`."""
-        check_contract(self.tracker, BoxTracker, self.name)
-
-    def update(self) -> Status:
-        """Process a new frame if there is one, then report the newest observation."""
-        frame = self.robot.camera_frame(self.camera)
-        if frame is not None and frame.seq != read(self.bb, keys.BOX_SEQ):
-            self._process(frame.image, frame.intrinsics, frame.stamp, frame.seq)
-        if read(self.bb, keys.BOX_SEQ) < 0:
-            self.feedback_message = "waiting for the first camera frame"
-            return Status.RUNNING
-        age = self.robot.time - read(self.bb, keys.BOX_STAMP)
-        if age > self.max_age:
-            self.feedback_message = f"no new camera frame for {age:.2f} s"
-            return Status.FAILURE
+    def _report(self) -> Status:
         status = read(self.bb, keys.BOX_STATUS)
         if status == "tracking":
             self.feedback_message = f"tracking (quality {read(self.bb, keys.BOX_QUALITY):.2f})"
@@ -81,18 +50,13 @@ class TrackBox(py_trees.behaviour.Behaviour):
         self.feedback_message = f"{status}: {read(self.bb, keys.BOX_REASON)}"
         return Status.RUNNING if status == "initialising" else Status.FAILURE
 
-    def _process(self, image: object, intrinsics: object, stamp: float, seq: int) -> None:
+    def _process(self, frame: CameraFrame) -> None:
         try:
-            obs = self.tracker.process(image, intrinsics, stamp)  # type: ignore[arg-type]
+            obs = self.tracker.process(frame.image, frame.intrinsics, frame.stamp)
             status, cMo, quality, reason = obs.status, obs.cMo, obs.quality, obs.reason
         except PepperTaskError as exc:
             status, cMo, quality, reason = "lost", None, 0.0, f"tracker error: {exc}"
-        if status not in BOX_STATUSES:
-            status, cMo, reason = "lost", None, f"unknown tracker status {status!r}"
-        elif status == "tracking" and not finite_pose(cMo):
-            status, cMo, reason = "lost", None, "tracker returned a non-finite pose"
-        elif status != "tracking":
-            cMo = None
+        status, cMo, reason = sanitise(status, cMo, reason, BOX_STATUSES, "tracking")
         write(
             self.bb,
             {
@@ -100,7 +64,7 @@ class TrackBox(py_trees.behaviour.Behaviour):
                 keys.BOX_CMO: cMo,
                 keys.BOX_QUALITY: float(quality),
                 keys.BOX_REASON: str(reason),
-                keys.BOX_STAMP: float(stamp),
-                keys.BOX_SEQ: int(seq),
+                keys.BOX_STAMP: float(frame.stamp),
+                keys.BOX_SEQ: int(frame.seq),
             },
         )

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import py_trees
 from py_trees.common import Status
 
 from behaviours import keys
-from behaviours.common import check_contract, finite_pose, read, register, write
+from behaviours.common import read, write
 from behaviours.contracts import HAND_STATUSES, HandTracker
+from behaviours.frame_tracker import FrameTrackerLeaf, sanitise
 from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
+from sim.interface import CameraFrame
 
 _KEYS = (
     keys.HAND_STATUS,
@@ -22,7 +22,7 @@ _KEYS = (
 )
 
 
-class TrackHand(py_trees.behaviour.Behaviour):
+class TrackHand(FrameTrackerLeaf):
     """Run the hand tracker on each new frame; SUCCESS while the roundels are tracked.
 
     Each frame is processed once (frame counter shared on the blackboard); a tick without a
@@ -37,37 +37,12 @@ class TrackHand(py_trees.behaviour.Behaviour):
     ``/hand/markers_found``, ``/hand/reprojection_error_px``, ``/hand/stamp``, ``/hand/seq``.
     """
 
-    def __init__(
-        self,
-        name: str,
-        robot: RobotInterface,
-        tracker: HandTracker,
-        camera: str = "CameraBottom",
-        max_age: float = 1.0,  # [s] sim time
-    ) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.tracker = tracker
-        self.camera = camera
-        self.max_age = max_age
-        self.bb = register(self, write=_KEYS)
+    CONTRACT = HandTracker
+    KEYS = _KEYS
+    SEQ_KEY = keys.HAND_SEQ
+    STAMP_KEY = keys.HAND_STAMP
 
-    def setup(self, **kwargs: object) -> None:
-        """Check that the tracker fits :class:`~behaviours.contracts.HandTracker`."""
-        check_contract(self.tracker, HandTracker, self.name)
-
-    def update(self) -> Status:
-        """Process a new frame if there is one, then report the newest observation."""
-        frame = self.robot.camera_frame(self.camera)
-        if frame is not None and frame.seq != read(self.bb, keys.HAND_SEQ):
-            self._process(frame.image, frame.intrinsics, frame.stamp, frame.seq)
-        if read(self.bb, keys.HAND_SEQ) < 0:
-            self.feedback_message = "waiting for the first camera frame"
-            return Status.RUNNING
-        age = self.robot.time - read(self.bb, keys.HAND_STAMP)
-        if age > self.max_age:
-            self.feedback_message = f"no new camera frame for {age:.2f} s"
-            return Status.FAILURE
+    def _report(self) -> Status:
         if read(self.bb, keys.HAND_STATUS) == "tracking":
             self.feedback_message = (
                 f"tracking ({read(self.bb, keys.HAND_MARKERS)} markers, "
@@ -77,20 +52,15 @@ class TrackHand(py_trees.behaviour.Behaviour):
         self.feedback_message = f"lost: {read(self.bb, keys.HAND_REASON)}"
         return Status.FAILURE
 
-    def _process(self, image: object, intrinsics: object, stamp: float, seq: int) -> None:
+    def _process(self, frame: CameraFrame) -> None:
         try:
-            obs = self.tracker.track(image, intrinsics, stamp)  # type: ignore[arg-type]
+            obs = self.tracker.track(frame.image, frame.intrinsics, frame.stamp)
             status, cMh, reason = obs.status, obs.cMh, obs.reason
             markers, reprojection = int(obs.markers_found), float(obs.reprojection_error_px)
         except PepperTaskError as exc:
             status, cMh, reason = "lost", None, f"tracker error: {exc}"
             markers, reprojection = 0, float("nan")
-        if status not in HAND_STATUSES:
-            status, cMh, reason = "lost", None, f"unknown tracker status {status!r}"
-        elif status == "tracking" and not finite_pose(cMh):
-            status, cMh, reason = "lost", None, "tracker returned a non-finite pose"
-        elif status != "tracking":
-            cMh = None
+        status, cMh, reason = sanitise(status, cMh, reason, HAND_STATUSES, "tracking")
         write(
             self.bb,
             {
@@ -99,7 +69,7 @@ class TrackHand(py_trees.behaviour.Behaviour):
                 keys.HAND_REASON: str(reason),
                 keys.HAND_MARKERS: markers,
                 keys.HAND_REPROJECTION: reprojection,
-                keys.HAND_STAMP: float(stamp),
-                keys.HAND_SEQ: int(seq),
+                keys.HAND_STAMP: float(frame.stamp),
+                keys.HAND_SEQ: int(frame.seq),
             },
         )

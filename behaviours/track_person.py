@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import py_trees
 from py_trees.common import Status
 
 from behaviours import keys
-from behaviours.common import check_contract, finite_pose, read, register, write
+from behaviours.common import read, write
 from behaviours.contracts import PERSON_STATUSES, PersonTracker
+from behaviours.frame_tracker import FrameTrackerLeaf, sanitise
 from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
+from sim.interface import CameraFrame
 
 _KEYS = (
     keys.PERSON_STATUS,
@@ -20,7 +20,7 @@ _KEYS = (
 )
 
 
-class TrackPerson(py_trees.behaviour.Behaviour):
+class TrackPerson(FrameTrackerLeaf):
     """Run the person tracker on each new frame; SUCCESS while the person is visible.
 
     Each frame is processed once (frame counter shared on the blackboard); the newest depth
@@ -36,71 +36,34 @@ class TrackPerson(py_trees.behaviour.Behaviour):
     ``/person/reason``, ``/person/stamp``, ``/person/seq``.
     """
 
-    def __init__(
-        self,
-        name: str,
-        robot: RobotInterface,
-        tracker: PersonTracker,
-        camera: str = "CameraBottom",
-        max_age: float = 1.0,  # [s] sim time
-    ) -> None:
-        super().__init__(name)
-        self.robot = robot
-        self.tracker = tracker
-        self.camera = camera
-        self.max_age = max_age
-        self.bb = register(self, write=_KEYS)
+    CONTRACT = PersonTracker
+    KEYS = _KEYS
+    SEQ_KEY = keys.PERSON_SEQ
+    STAMP_KEY = keys.PERSON_STAMP
 
-    def setup(self, **kwargs: object) -> None:
-        """Check that the tracker fits :class:`~behaviours.contracts.PersonTracker`."""
-        check_contract(self.tracker, PersonTracker, self.name)
-
-    def update(self) -> Status:
-        """Process a new frame if there is one, then report the newest observation."""
-        frame = self.robot.camera_frame(self.camera)
-        if frame is not None and frame.seq != read(self.bb, keys.PERSON_SEQ):
-            depth = self.robot.depth_frame()
-            self._process(
-                frame.image,
-                frame.intrinsics,
-                frame.stamp,
-                frame.seq,
-                None if depth is None else depth.depth,
-            )
-        if read(self.bb, keys.PERSON_SEQ) < 0:
-            self.feedback_message = "waiting for the first camera frame"
-            return Status.RUNNING
-        age = self.robot.time - read(self.bb, keys.PERSON_STAMP)
-        if age > self.max_age:
-            self.feedback_message = f"no new camera frame for {age:.2f} s"
-            return Status.FAILURE
+    def _report(self) -> Status:
         if read(self.bb, keys.PERSON_STATUS) == "visible":
             self.feedback_message = "person visible"
             return Status.SUCCESS
         self.feedback_message = f"lost: {read(self.bb, keys.PERSON_REASON)}"
         return Status.FAILURE
 
-    def _process(
-        self, image: object, intrinsics: object, stamp: float, seq: int, depth: object
-    ) -> None:
+    def _process(self, frame: CameraFrame) -> None:
+        depth_frame = self.robot.depth_frame()
+        depth = None if depth_frame is None else depth_frame.depth
         try:
-            obs = self.tracker.track(image, intrinsics, stamp, depth)  # type: ignore[arg-type]
+            obs = self.tracker.track(frame.image, frame.intrinsics, frame.stamp, depth)
             status, cMp, reason = obs.status, obs.cMp, obs.reason
         except PepperTaskError as exc:
             status, cMp, reason = "lost", None, f"tracker error: {exc}"
-        if status not in PERSON_STATUSES:
-            status, cMp, reason = "lost", None, f"unknown tracker status {status!r}"
-        elif status == "visible" and not finite_pose(cMp):
-            status, cMp, reason = "lost", None, "tracker returned a non-finite pose"
-        elif status != "visible":
-            cMp = None
+        status, cMp, reason = sanitise(status, cMp, reason, PERSON_STATUSES, "visible")
         write(
             self.bb,
             {
                 keys.PERSON_STATUS: status,
                 keys.PERSON_CMP: cMp,
                 keys.PERSON_REASON: str(reason),
-                keys.PERSON_STAMP: float(stamp),
-                keys.PERSON_SEQ: int(seq),
+                keys.PERSON_STAMP: float(frame.stamp),
+                keys.PERSON_SEQ: int(frame.seq),
             },
         )
