@@ -191,6 +191,7 @@ class PersonFollower:
             )
 
         self.target_id = target.track_id
+        target = target.at(now)  # over the frame's latency (perception.people_tracker)
         p_b = target.position_in_base(odomMb)
         v_b = target.velocity_in_base(odomMb)
         cmd = self.servo.step(p_b, v_b)

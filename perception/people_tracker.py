@@ -14,7 +14,33 @@ State ``s = (x, y, vx, vy)`` [m, m/s]; over ``dt`` [s]::
 
 Association is greedy nearest neighbour on the Mahalanobis distance
 ``d^2 = (z - H s)^T S^-1 (z - H s)``, ``S = H P H^T + R``, gated by ``gate_chi2`` and
-``gate_max_m``. As in ALPeoplePerception the population is split into a *visible* list
+``gate_max_m``. The gate's ``S`` adds the manoeuvre noise below and the position a walker
+can gain by changing velocity by up to ``gate_speed_change_mps`` since the last update,
+``(dv dt)^2 I``, so a person who turns back is still associated with their own track.
+
+Manoeuvres (Bar-Shalom, Li and Kirubarajan, *Estimation with Applications to Tracking and
+Navigation*, 11.2 "adjustable level process noise"): a walking person mostly keeps their
+velocity (``sigma_a`` small: a smooth, low-noise velocity), but stops and turns back within
+a fraction of a second, which a filter tuned for the former follows with a lag of seconds.
+The detector is the normalised innovation squared over a sliding window of two frames: the
+innovations of a consistent filter are white, so both
+
+    eps_1 = y_k^T S_k^-1 y_k                                          (chi^2, 2 dof)
+    eps_2 = (y_k + y_k-1)^T (S_k + S_k-1)^-1 (y_k + y_k-1)             (chi^2, 2 dof)
+
+stay below ``maneuver_chi2`` but for one frame in a thousand; a manoeuvre makes consecutive
+innovations point the same way, so ``eps_2`` grows with the square of the window while
+noise does not. On detection that step is re-predicted with the manoeuvre noise
+``sigma_m >= sigma_a`` (``P += Q(sigma_m^2 - sigma_a^2, dt)``, the same as predicting with
+``Q(sigma_m^2, dt)`` since ``F s`` does not depend on ``Q``) before the correction, the
+track is flagged ``maneuvering`` and the window restarts.
+
+Latency: a detection describes the person at the frame's capture time (the depth camera
+delivers 100 ms late in our world). :meth:`PersonTrack.at` extrapolates a snapshot to the
+control time with the filter's constant-velocity model, so the follower servoes on where the
+person is now, not where they were.
+
+As in ALPeoplePerception the population is split into a *visible* list
 (seen in the newest frame) and a *not visible* list (missed, but within the grace period);
 a person not seen for longer than ``grace_period_s`` is dropped with a reason. A new track
 is *tentative* until it has been seen ``confirm_hits`` times; a tentative track that is missed
@@ -28,7 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -42,18 +68,27 @@ class PeopleTrackerConfig:
 
     grace_period_s: float = 3.0  # time before a not-visible person is dropped [s]
     accel_std: float = 0.8  # sigma_a: white acceleration of a walking person [m/s^2]
-    meas_std_m: float = 0.06  # sigma_z: position noise of one detection [m] (bench: ~4 cm)
+    meas_std_m: float = 0.02  # sigma_z [m]: sim detections, std 1-2.5 cm about the mean
     init_speed_std: float = 1.0  # initial velocity uncertainty of a new track [m/s]
     gate_chi2: float = 13.8  # chi^2 with 2 dof at 99.9 %
     gate_max_m: float = 1.5  # never associate farther than this [m]
+    gate_speed_change_mps: float = 2.0  # dv of the gate: a 1 m/s walker turning back [m/s]
+    maneuver_chi2: float = 13.8  # eps_1 or eps_2 above this (chi^2, 2 dof, 99.9 %): manoeuvre
+    maneuver_accel_std: float = 4.0  # sigma_m: a person stopping or turning back [m/s^2]
     confirm_hits: int = 2  # detections before a tentative track joins the visible list
 
     def __post_init__(self) -> None:
         values = (self.grace_period_s, self.accel_std, self.meas_std_m, self.init_speed_std)
         if min(values) <= 0.0 or self.gate_chi2 <= 0.0 or self.gate_max_m <= 0.0:
             raise ConfigError(f"people tracker: every noise, gate and period must be > 0: {self}")
+        if not self.gate_speed_change_mps >= 0.0:
+            raise ConfigError(f"people tracker: gate_speed_change_mps must be >= 0: {self}")
         if self.confirm_hits < 1:
             raise ConfigError("people tracker: confirm_hits must be >= 1")
+        if not (self.maneuver_chi2 > 0.0 and self.maneuver_accel_std >= self.accel_std):
+            raise ConfigError(
+                "people tracker: need maneuver_chi2 > 0 and maneuver_accel_std >= accel_std"
+            )
 
 
 @dataclass(frozen=True)
@@ -69,11 +104,30 @@ class PersonTrack:
     first_seen: float  # [s]
     last_seen: float  # [s]
     hits: int
+    stamp: float  # [s] time the state describes (the newest frame's capture time)
+    maneuvering: bool = False  # the newest correction used the manoeuvre noise
 
     @property
     def speed(self) -> float:
         """Estimated walking speed [m/s]."""
         return float(np.hypot(*self.velocity_odom))
+
+    def at(self, t: float) -> PersonTrack:
+        """This snapshot extrapolated to time ``t`` [s] with the constant-velocity model:
+        ``p(t) = p + v (t - stamp)``, ``P(t) = F P F^T`` (no process noise added: the
+        extrapolation is a prediction for control over a frame's latency, not a filter step).
+        ``t`` before ``stamp`` or not finite: the snapshot itself."""
+        dt = float(t) - self.stamp
+        if not (math.isfinite(dt) and dt > 0.0):
+            return self
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        return replace(
+            self,
+            position_odom=self.position_odom + self.velocity_odom * dt,
+            covariance=F @ self.covariance @ F.T,
+            stamp=float(t),
+        )
 
     def position_in_base(self, odomMb: np.ndarray | None = None) -> np.ndarray:
         """(3,) [m] body centre on the floor in the base frame: ``bModom @ p_odom``."""
@@ -120,6 +174,10 @@ class _Track:
     hits: int = 1
     visible: bool = True
     confirmed: bool = False
+    maneuvering: bool = False
+    dt: float = 0.0  # [s] of the newest prediction
+    window: tuple[np.ndarray, np.ndarray] | None = None  # previous (y, S) of the eps_2 window
+    Q_extra: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))  # manoeuvre - nominal
 
 
 class PeopleTracker:
@@ -190,6 +248,7 @@ class PeopleTracker:
             if tr.last_seen == stamp:  # created at this very stamp (a repeated frame)
                 continue
             tr.visible = False
+            tr.window = None  # the eps_2 window needs consecutive frames
             unseen = stamp - tr.last_seen
             if not tr.confirmed:
                 reason = "tentative track not confirmed"
@@ -263,8 +322,7 @@ class PeopleTracker:
     def _sorted(self) -> list[_Track]:
         return [self._tracks[k] for k in sorted(self._tracks)]
 
-    @staticmethod
-    def _snap(t: _Track) -> PersonTrack:
+    def _snap(self, t: _Track) -> PersonTrack:
         return PersonTrack(
             track_id=t.track_id,
             position_odom=t.s[:2].copy(),
@@ -275,6 +333,8 @@ class PeopleTracker:
             first_seen=t.first_seen,
             last_seen=t.last_seen,
             hits=t.hits,
+            stamp=self._stamp if self._stamp is not None else t.last_seen,
+            maneuvering=t.maneuvering,
         )
 
     def _new_track(self, z: np.ndarray, stamp: float) -> _Track:
@@ -286,25 +346,46 @@ class PeopleTracker:
         self._next_id += 1
         return tr
 
-    def _predict(self, tr: _Track, dt: float) -> None:
-        if dt <= 0.0:
-            return
-        F = np.eye(4)
-        F[0, 2] = F[1, 3] = dt
-        q = self.config.accel_std**2
+    @staticmethod
+    def white_acceleration_noise(q: float, dt: float) -> np.ndarray:
+        """(4, 4) ``Q`` of the module docstring for acceleration variance ``q`` [m^2/s^4]."""
         Q = np.zeros((4, 4))
         Q[:2, :2] = np.eye(2) * q * dt**4 / 4.0
         Q[:2, 2:] = Q[2:, :2] = np.eye(2) * q * dt**3 / 2.0
         Q[2:, 2:] = np.eye(2) * q * dt**2
-        tr.s = F @ tr.s
-        tr.P = F @ tr.P @ F.T + Q
+        return Q
 
-    def _innovation(self, tr: _Track, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        S = tr.P[:2, :2] + np.eye(2) * self.config.meas_std_m**2
+    def _predict(self, tr: _Track, dt: float) -> None:
+        tr.Q_extra = np.zeros((4, 4))
+        tr.dt = max(dt, 0.0)
+        if dt <= 0.0:
+            return
+        cfg = self.config
+        F = np.eye(4)
+        F[0, 2] = F[1, 3] = dt
+        tr.s = F @ tr.s
+        tr.P = F @ tr.P @ F.T + self.white_acceleration_noise(cfg.accel_std**2, dt)
+        tr.Q_extra = self.white_acceleration_noise(cfg.maneuver_accel_std**2 - cfg.accel_std**2, dt)
+
+    def _innovation(
+        self, tr: _Track, z: np.ndarray, maneuver: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``y = z - H s`` and ``S = H P H^T + R`` (with the manoeuvre noise if asked)."""
+        P = tr.P + tr.Q_extra if maneuver else tr.P
+        S = P[:2, :2] + np.eye(2) * self.config.meas_std_m**2
         return z - tr.s[:2], S
 
     def _correct(self, tr: _Track, z: np.ndarray) -> None:
         y, S = self._innovation(tr, z)
+        eps = float(y @ np.linalg.solve(S, y))
+        if tr.window is not None:
+            y2, S2 = y + tr.window[0], S + tr.window[1]
+            eps = max(eps, float(y2 @ np.linalg.solve(S2, y2)))
+        tr.maneuvering = eps > self.config.maneuver_chi2
+        tr.window = None if tr.maneuvering else (y, S)
+        if tr.maneuvering:
+            tr.P = tr.P + tr.Q_extra
+            y, S = self._innovation(tr, z)
         K = tr.P[:, :2] @ np.linalg.inv(S)  # (4, 2) Kalman gain P H^T S^-1
         tr.s = tr.s + K @ y
         IKH = np.eye(4)
@@ -317,7 +398,8 @@ class PeopleTracker:
         costs = []
         for tid, tr in self._tracks.items():
             for j, z in enumerate(z_odom):
-                y, S = self._innovation(tr, z)
+                y, S = self._innovation(tr, z, maneuver=True)
+                S = S + np.eye(2) * (cfg.gate_speed_change_mps * tr.dt) ** 2
                 d2 = float(y @ np.linalg.solve(S, y))
                 if d2 <= cfg.gate_chi2 and float(np.hypot(*y)) <= cfg.gate_max_m:
                     # confirmed tracks first, then the nearest in the Mahalanobis sense

@@ -43,7 +43,11 @@ along ``n^``, the normal from the person's line to the robot::
 For ``s < |w|`` this is the direction that maximises the passing distance
 (``d_min = d sin(asin(s / |w|))`` for a robot on the person's line); for ``s >= |w|`` the gap
 along the line is held and the rest of the speed steps aside. Without a walking person
-(``|w|`` below ``evade_min_speed_mps``) it is a straight retreat ``v = -s p^``. Both have
+(``|w|`` below ``evade_min_speed_mps``) it is a straight retreat ``v = -s p^``. The side of
+``n^`` is committed when an evasion starts (the sign of the robot's offset from the person's
+line, the walker's left when on it) and kept until the evasion ends: a person walking straight
+at the robot puts it near the line, where noise would otherwise flip the side every frame and
+cancel the step aside. Both have
 ``v . p <= 0``: never towards the person. The base keeps turning towards the person
 (``wz = turn_gain * bearing``) so the camera keeps them. With ``allow_reverse = False`` a
 person nearer than ``d_s`` stops the base instead (visp_naoqi's behaviour). Status
@@ -137,10 +141,15 @@ class FollowCommand:
 
 
 class FollowServo:
-    """Pure follow law: ``step(p_b, v_b) -> FollowCommand``; keeps no state."""
+    """Follow law ``step(p_b, v_b) -> FollowCommand``; its only state is the evasion side."""
 
     def __init__(self, config: FollowConfig | None = None) -> None:
         self.config = config or FollowConfig()
+        self._side: float | None = None  # committed evasion side (+1: walker's left), or None
+
+    def reset(self) -> None:
+        """Forget the committed evasion side."""
+        self._side = None
 
     def interaction_matrix(self, x: float, Z: float) -> np.ndarray:
         """(2, 3) ``L`` of ``s = (x, log(Z/Z*))`` w.r.t. the base twist (vx, vy, wz)."""
@@ -225,8 +234,14 @@ class FollowServo:
         t = 0.0 if rr < 1e-12 else min(max(-float(p @ r) / rr, 0.0), self.config.evade_horizon_s)
         return float(np.linalg.norm(p + r * t))
 
-    def evasion_velocity(self, p: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """(2,) [m/s] evasive base velocity ``a w^ + sqrt(s^2 - a^2) n^`` (module docstring)."""
+    def evasion_velocity(
+        self, p: np.ndarray, w: np.ndarray, side: float | None = None
+    ) -> np.ndarray:
+        """(2,) [m/s] evasive base velocity ``a w^ + sqrt(s^2 - a^2) n^`` (module docstring).
+
+        ``side``: +1 / -1 puts ``n^`` on the walker's left / right whatever the offset says;
+        None takes the offset's side.
+        """
         cfg = self.config
         s = cfg.max_linear_mps
         d = float(np.linalg.norm(p))
@@ -235,13 +250,25 @@ class FollowServo:
         if vp < cfg.evade_min_speed_mps or float(w @ p_hat) >= 0.0:
             return -s * p_hat  # not walking at the robot: straight retreat
         w_hat = w / vp
-        o = -p - float(-p @ w_hat) * w_hat  # offset of the robot from the person's line
-        if float(np.linalg.norm(o)) > 1e-6:
-            n_hat = o / float(np.linalg.norm(o))
-        else:
-            n_hat = np.array([-w_hat[1], w_hat[0]])  # on the line: step to the walker's left
+        left = np.array([-w_hat[1], w_hat[0]])  # the walker's left
+        if side is None:
+            side = self.offset_side(p, w)
+        n_hat = math.copysign(1.0, side) * left
         a = min(s * s / vp, vp, s)
         return a * w_hat + math.sqrt(max(s * s - a * a, 0.0)) * n_hat
+
+    @staticmethod
+    def offset_side(p: np.ndarray, w: np.ndarray) -> float:
+        """+1 if the robot (at ``-p`` from the person) is on the walker's left, else -1.
+
+        On the line (offset below 1 mm) the walker's left: +1.
+        """
+        wx, wy = float(w[0]), float(w[1])
+        vp = math.hypot(wx, wy)
+        if vp < 1e-9:
+            return 1.0
+        cross = (wx * -float(p[1]) - wy * -float(p[0])) / vp  # w^ x (-p): offset to the left
+        return -1.0 if cross < -1e-3 else 1.0
 
     def _keep_clear(self, p: np.ndarray, w: np.ndarray, nominal: FollowCommand) -> FollowCommand:
         """Replace ``nominal`` by an evasion when the person is or will be too near."""
@@ -259,8 +286,11 @@ class FollowServo:
         d_pred = self.closest_approach(p, w - v_nom)
         clear = cfg.safety_distance_m + cfg.evade_margin_m
         if not too_close and (closing < cfg.evade_min_speed_mps or d_pred >= clear):
+            self._side = None
             return nominal
-        v = self.evasion_velocity(p, w)
+        if self._side is None:
+            self._side = self.offset_side(p, w)
+        v = self.evasion_velocity(p, w, self._side)
         wz = float(np.clip(cfg.turn_gain * bearing, -cfg.max_angular_rps, cfg.max_angular_rps))
         if too_close:
             status, reason = "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m: backing off"

@@ -66,7 +66,7 @@ class PersonHandover:
                 self.taken_at = world.time
             else:
                 return
-        x, y, _ = world.person_path.pose(world.time)
+        x, y, _ = world.person_pose()
         q = d.mocap_quat[world.person_mocap]
         yaw = 2.0 * math.atan2(float(q[3]), float(q[0]))
         fx, fz = c.hold_offset

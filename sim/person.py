@@ -4,7 +4,8 @@ A path is a list of waypoints ``(x, y, pause)`` in the world frame [m, m, s]: th
 starts at the first waypoint, walks at constant ``speed`` [m/s] along straight segments, and
 stands still for ``pause`` seconds on reaching each waypoint. The heading (yaw) follows the
 walking direction and turns at most ``turn_rate`` [rad/s], so a turn on the spot is visible.
-After the last waypoint the person stays there. Everything is a pure function of time.
+After the last waypoint the person stays there. A path is a pure function of time; the
+person in the world is a :class:`Pedestrian` walking it, who gives way to the robot.
 
 Scenarios (:func:`scripted_path`, drawn from a seeded numpy Generator): ``straight``,
 ``turning``, ``stopping``, ``leave_and_return``, ``static`` and ``absent`` (parked far away).
@@ -164,3 +165,103 @@ def scripted_path(kind: str, rng: np.random.Generator, start_time: float = 0.0) 
             (x1, y1, 0.0),
         )
     return PersonPath(wps, speed=speed, start_time=start_time)
+
+
+@dataclass(frozen=True)
+class YieldConfig:
+    """How the simulated person gives way to the robot in their path (see :class:`Pedestrian`).
+
+    Figures from the pedestrian literature: people start avoiding a standing obstacle 2-3 s
+    ahead (``lookahead_m`` at ~1 m/s), pass it at a personal distance (Hall's proxemics,
+    0.45-1.2 m; ``pass_m`` centre to centre) and slow down and stop rather than walk into it.
+    """
+
+    enabled: bool = True  # False: a blind walker that follows the path whatever is on it
+    lookahead_m: float = 2.5  # the robot within this distance ahead is "in the way" [m]
+    pass_m: float = 0.9  # ... when nearer than this to the walking line [m]
+    sidestep_mps: float = 0.4  # lateral speed of the side step, and of rejoining the path [m/s]
+    slow_m: float = 1.3  # in the way and nearer than this: walk slower ... [m]
+    stop_m: float = 0.85  # ... down to standing still at this distance [m]
+
+    def __post_init__(self) -> None:
+        if not (0.0 < self.stop_m < self.slow_m and self.pass_m > 0.0):
+            raise ConfigError(f"person yield: need 0 < stop_m < slow_m and pass_m > 0: {self}")
+        if not (self.lookahead_m > 0.0 and self.sidestep_mps > 0.0):
+            raise ConfigError(f"person yield: lookahead and sidestep speed must be > 0: {self}")
+
+
+class Pedestrian:
+    """The person walking a :class:`PersonPath` who gives way to the robot, stepped with time.
+
+    The path is the person's plan; the walker keeps its own progress clock ``tau`` along it
+    and a lateral offset ``o`` from it: the person stands at ``path.position(tau) + o``. While
+    walking (path speed > 0) with the robot ``r`` ahead (``a = h . (r - x)`` in
+    ``(0, lookahead_m)``, ``h`` the walking direction) and within ``pass_m`` of the walking
+    line (``|h x (r - x)|``), the person
+
+    - side-steps away from the robot at ``sidestep_mps`` (to their right when the robot is
+      dead ahead, as pedestrians keep right), and
+    - walks slower, ``dtau/dt = clip((|r - x| - stop_m) / (slow_m - stop_m), 0, 1)``: they
+      stop at ``stop_m`` rather than walk into the robot.
+
+    Otherwise the offset returns to the path at ``sidestep_mps`` once the robot is behind
+    (or the person stands) and farther than ``slow_m``. A standing person (pause, or the end of
+    the path) does not move for the robot.
+    With ``YieldConfig(enabled=False)`` the walker is the path itself (``pose(t)``).
+    Deterministic: the state depends only on the times and robot positions it was given.
+    """
+
+    def __init__(self, path: PersonPath, config: YieldConfig | None = None) -> None:
+        self.path = path
+        self.config = config or YieldConfig()
+        self.reset(path.start_time)
+
+    def reset(self, t: float) -> None:
+        """Start at the path's pose of time ``t`` [s], on the path."""
+        self._t = float(t)
+        self._tau = float(t)
+        self._offset = np.zeros(2)
+
+    @property
+    def progress_time(self) -> float:
+        """``tau`` [s]: the path time the person has reached (``<= t`` once they waited)."""
+        return self._tau
+
+    def pose(self) -> tuple[float, float, float]:
+        """(x [m], y [m], yaw [rad]) now."""
+        x, y, yaw = self.path.pose(self._tau)
+        return float(x + self._offset[0]), float(y + self._offset[1]), float(yaw)
+
+    def advance(self, t: float, robot_xy: np.ndarray | None) -> tuple[float, float, float]:
+        """Walk on to time ``t`` [s] with the robot's base at ``robot_xy`` (world, [m])."""
+        dt = float(t) - self._t
+        if dt <= 0.0:
+            return self.pose()
+        self._t = float(t)
+        cfg = self.config
+        if not cfg.enabled or robot_xy is None:
+            self._tau += dt
+            return self.pose()
+        here = self.path.position(self._tau)
+        step = self.path.position(self._tau + 1e-3) - here
+        n = float(math.hypot(step[0], step[1]))
+        rel = np.asarray(robot_xy, dtype=float)[:2] - (here + self._offset)
+        dist = float(math.hypot(rel[0], rel[1]))
+        rate = 1.0
+        in_way = False
+        behind = True  # a standing person has no "ahead"
+        if n > 1e-9:  # walking
+            h = step / n
+            ahead = float(h @ rel)
+            lateral = float(h[0] * rel[1] - h[1] * rel[0])  # > 0: robot on the left
+            in_way = 0.0 < ahead < cfg.lookahead_m and abs(lateral) < cfg.pass_m
+            behind = ahead <= 0.0
+            if in_way:
+                away = -1.0 if lateral >= 0.0 else 1.0  # dead ahead: step right
+                self._offset = self._offset + away * cfg.sidestep_mps * dt * np.array([-h[1], h[0]])
+                rate = min(max((dist - cfg.stop_m) / (cfg.slow_m - cfg.stop_m), 0.0), 1.0)
+        o = float(np.linalg.norm(self._offset))
+        if not in_way and behind and dist > cfg.slow_m and o > 0.0:
+            self._offset = self._offset * max(0.0, 1.0 - cfg.sidestep_mps * dt / o)
+        self._tau += rate * dt
+        return self.pose()

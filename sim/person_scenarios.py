@@ -90,8 +90,5 @@ def behind_screen_path(
 
 def use_path(world: World, path: PersonPath) -> None:
     """Make ``path`` the person's path of ``world`` from now on (after construction/reset)."""
-    world.person_path = path
-    x, y, yaw = path.pose(world.time)
-    world.data.mocap_pos[world.person_mocap] = [x, y, 0.0]
-    world.data.mocap_quat[world.person_mocap] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+    world.use_person_path(path)
     mujoco.mj_kinematics(world.model, world.data)

@@ -32,7 +32,7 @@ import numpy as np
 
 from pepper_task.errors import ConfigError, PepperTaskError
 from perception.camera import CameraIntrinsics
-from sim.person import SCENARIOS, PersonPath, scripted_path
+from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
 
 ASSETS = Path(__file__).resolve().parent / "assets"
 SCENE_XML = ASSETS / "scene.xml"
@@ -107,6 +107,7 @@ class WorldConfig:
     light_nominal: float = 1.0
     person: str = "random"  # one of sim.person.SCENARIOS, or "random"
     person_start_time: float = 0.0  # [s]
+    person_yield: YieldConfig = field(default_factory=YieldConfig)  # gives way (sim.person)
     initial_joints: Mapping[str, float] = field(default_factory=dict)  # [rad] over the home key
     bottom_camera: CameraConfig = CameraConfig(fps=15.0, latency=0.05)
     top_camera: CameraConfig = CameraConfig(fps=15.0, latency=0.05)
@@ -233,6 +234,9 @@ class World:
         self._view_scene_option.geomgroup[4] = 1  # the third-person view shows the head
         self.box_body = self.model.body("box").id
         self.person_mocap = int(self.model.body("person").mocapid[0])
+        self._base_qadr = [
+            int(self.model.jnt_qposadr[self.model.joint(n).id]) for n in ("base_x", "base_y")
+        ]
         self._box_qadr = int(self.model.jnt_qposadr[self.model.joint("box_free").id])
         self._box_vadr = int(self.model.jnt_dofadr[self.model.joint("box_free").id])
         self.streams: dict[str, _CameraStream] = {
@@ -290,8 +294,7 @@ class World:
         bx, by, byaw = self.episode.box_xyyaw
         self.set_box_pose(np.array([bx, by, TABLE_TOP_Z + BOX_HALF[2] + 1e-4]), byaw)
         self.set_light(self.episode.light)
-        self.person_path = self.episode.person
-        self._update_person()
+        self.use_person_path(self.episode.person)
         for stream in self.streams.values():
             stream.snapshots.clear()
             stream.next_seq = 0
@@ -346,8 +349,22 @@ class World:
         """Call ``callback(world)`` before every physics step (actuator targets, ...)."""
         self._pre_step.append(callback)
 
+    def use_person_path(self, path: PersonPath) -> None:
+        """Make ``path`` the person's plan from now on (a :class:`sim.person.Pedestrian`
+        walking it, starting on it at the current time) and place the person."""
+        self.person_path = path
+        self.pedestrian = Pedestrian(path, self.config.person_yield)
+        self.pedestrian.reset(self.time)
+        self._update_person()
+
+    def person_pose(self) -> tuple[float, float, float]:
+        """(x [m], y [m], yaw [rad]) of the person on the floor now (world frame)."""
+        return self.pedestrian.pose()
+
     def _update_person(self) -> None:
-        x, y, yaw = self.person_path.pose(self.time)
+        q = self.data.qpos
+        robot_xy = np.array([q[self._base_qadr[0]], q[self._base_qadr[1]]])
+        x, y, yaw = self.pedestrian.advance(self.time, robot_xy)
         self.data.mocap_pos[self.person_mocap] = [x, y, 0.0]
         self.data.mocap_quat[self.person_mocap] = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
 

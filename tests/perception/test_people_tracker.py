@@ -31,20 +31,21 @@ def _odom_pose(x: float, y: float, yaw: float) -> np.ndarray:
 def test_velocity_and_position_estimates_converge(seed: int) -> None:
     rng = np.random.default_rng(seed)
     tracker = PeopleTracker()
+    sigma = tracker.config.meas_std_m  # [m] detections as noisy as the filter assumes
     v = np.array([0.4, -0.2])  # [m/s]
     errs, verrs = [], []
     for k in range(int(6.0 / DT)):
         t = k * DT
         truth = np.array([2.0, 0.5]) + v * t
-        tracker.update([truth + rng.normal(0.0, 0.04, 2)], t)
+        tracker.update([truth + rng.normal(0.0, sigma, 2)], t)
         if t > 3.0:
             (tr,) = tracker.visible
             errs.append(np.linalg.norm(tr.position_odom - truth))
             verrs.append(np.linalg.norm(tr.velocity_odom - v))
     assert tracker.visible[0].track_id == 1
-    raw_rms = 0.04 * math.sqrt(2.0)  # [m] 2-D rms error of one raw detection
-    assert math.sqrt(np.mean(np.square(errs))) < 0.8 * raw_rms  # 30 seeds: <= 0.038 m
-    assert max(verrs) < 0.25  # 30 seeds: <= 0.20 m/s
+    raw_rms = sigma * math.sqrt(2.0)  # [m] 2-D rms error of one raw detection
+    assert math.sqrt(np.mean(np.square(errs))) < 0.8 * raw_rms  # 30 seeds: <= 0.78 raw_rms
+    assert max(verrs) < 0.25  # 30 seeds: <= 0.21 m/s
     assert np.mean(verrs) < 0.1  # 30 seeds: <= 0.072 m/s
 
 
@@ -173,7 +174,7 @@ def test_person_still_detected_after_stop_never_while_walking(seed: int) -> None
         t = k * DT
         if t < t_stop:
             p = p + v * DT if k else p
-        tracker.update([p + rng.normal(0.0, 0.04, 2)], t)
+        tracker.update([p + rng.normal(0.0, tracker.config.meas_std_m, 2)], t)
         vis = tracker.visible
         if not vis:
             continue
@@ -198,3 +199,69 @@ def test_person_still_detector_logic() -> None:
     assert not det.update(0.0, 1.4)
     assert not det.update(0.0, 1.0)  # time went back: the wait restarts at 1.0
     assert det.update(0.0, 1.5)
+
+
+def _turn_back_run(cfg: PeopleTrackerConfig, seed: int) -> tuple[float, int, set[int]]:
+    """A walker at 0.8 m/s turns back at t = 3 s (a velocity step to -0.8 m/s), 10 Hz
+    detections; returns (|v error| two frames after the turn [m/s], frames flagged
+    manoeuvring before the turn, ids seen)."""
+    rng = np.random.default_rng(seed)
+    tracker = PeopleTracker(cfg)
+    dt, t_turn = 0.1, 3.0  # [s]
+    p, v = np.array([1.0, 0.5]), np.array([0.8, 0.0])
+    flagged, ids, err = 0, set(), math.nan
+    for k in range(int(4.0 / dt) + 1):
+        t = k * dt
+        if k:
+            p = p + v * dt
+        if t >= t_turn - 1e-9:
+            v = np.array([-0.8, 0.0])
+        tracker.update([p + rng.normal(0.0, cfg.meas_std_m, 2)], t)
+        if k == 0:
+            continue  # tentative until its second detection
+        (tr,) = tracker.visible
+        ids.add(tr.track_id)
+        flagged += int(tr.maneuvering and t < t_turn)
+        if abs(t - (t_turn + 0.2)) < 1e-6:
+            err = float(np.linalg.norm(tr.velocity_odom - v))
+    return err, flagged, ids
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_manoeuvre_detection_follows_a_turn_back_within_two_frames(seed: int) -> None:
+    err, flagged, ids = _turn_back_run(PeopleTrackerConfig(), seed)
+    no_detect, _, _ = _turn_back_run(PeopleTrackerConfig(maneuver_chi2=1e9), seed)
+    assert ids == {1}  # the turned-back walker keeps their track (the gate allows manoeuvres)
+    assert flagged == 0  # steady walking is not a manoeuvre
+    assert err < 0.5, err  # of a 1.6 m/s velocity step; 20 seeds: median 0.20, max 0.40 m/s
+    assert no_detect > 0.55, no_detect  # the filter without it lags (20 seeds: >= 0.60 m/s)
+
+
+def test_false_manoeuvres_are_rare_on_steady_walking() -> None:
+    rng = np.random.default_rng(7)
+    tracker = PeopleTracker()
+    v = np.array([0.3, 0.6])
+    flagged = 0
+    n = 2000  # frames at 10 Hz
+    for k in range(n):
+        t = 0.1 * k
+        tracker.update([np.array([1.0, -1.0]) + v * t + rng.normal(0.0, 0.02, 2)], t)
+        flagged += int(k > 0 and tracker.visible[0].maneuvering)
+    assert flagged / n < 0.01, flagged  # two chi^2 tests at 99.9 %: expect ~0.2 %
+
+
+def test_snapshot_extrapolates_over_the_latency() -> None:
+    tracker = PeopleTracker()
+    v = np.array([0.5, -0.25])
+    for k in range(30):
+        tracker.update([np.array([2.0, 1.0]) + v * 0.1 * k], 0.1 * k)
+    (tr,) = tracker.visible
+    assert tr.stamp == pytest.approx(2.9)
+    later = tr.at(3.05)
+    np.testing.assert_allclose(later.position_odom, tr.position_odom + tr.velocity_odom * 0.15)
+    np.testing.assert_allclose(later.position_odom, [2.0, 1.0] + v * 3.05, atol=5e-3)
+    assert later.stamp == pytest.approx(3.05)
+    assert np.trace(later.covariance) > np.trace(tr.covariance)
+    assert tr.at(2.0) is tr and tr.at(math.nan) is tr  # never backwards
+    with pytest.raises(ConfigError):
+        PeopleTrackerConfig(maneuver_accel_std=0.5)  # below accel_std

@@ -158,7 +158,8 @@ def test_closed_loop_follows_a_walker(noisy: bool) -> None:
             odomMb = np.eye(4)
             odomMb[:2, :2] = [[c, -s], [s, c]]
             odomMb[:2, 3] = pose[:2]
-            meas = _person_in_base(p_w, pose) + np.append(rng.normal(0.0, 0.04, 2), 0.0)
+            sigma = tracker.config.meas_std_m  # [m] as noisy as the filter assumes
+            meas = _person_in_base(p_w, pose) + np.append(rng.normal(0.0, sigma, 2), 0.0)
             tracker.update([meas], t, odomMb)
             target = tracker.select_target(1, odomMb)
             if target is None:

@@ -1,10 +1,13 @@
-"""Scripted person paths: continuous, at the set speed, pausing, seeded."""
+"""Scripted person paths (continuous, at the set speed, pausing, seeded) and the pedestrian
+who walks them and gives way to the robot."""
+
+import math
 
 import numpy as np
 import pytest
 
 from pepper_task.errors import ConfigError
-from sim.person import SCENARIOS, PersonPath, scripted_path
+from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
 from sim.world import World, WorldConfig
 
 
@@ -51,3 +54,65 @@ def test_world_moves_the_person_mocap():
         p1[:2], world.person_path.position(world.time - world.config.physics_dt), atol=1e-9
     )
     assert np.linalg.norm(p1 - p0) > 0.0 or world.person_path.waypoints[0][2] > 1.0
+
+    np.testing.assert_allclose(p1[:2], world.person_pose()[:2], atol=1e-12)
+
+
+DT = 0.002  # [s] physics step
+
+
+def _walk(walker: Pedestrian, robot_xy, t_end: float) -> np.ndarray:
+    """Advance ``walker`` to ``t_end`` [s] past a robot standing at ``robot_xy``; (N, 2)."""
+    ts = np.arange(DT, t_end, DT)
+    return np.array([walker.advance(t, robot_xy)[:2] for t in ts])
+
+
+def test_blind_walker_and_walker_with_a_clear_way_follow_the_path():
+    path = PersonPath(((0.0, 0.0, 0.0), (4.0, 0.0, 0.0)), speed=1.0)
+    ts = np.arange(DT, 6.0, DT)
+    want = np.array([path.position(t) for t in ts])
+    blind = _walk(Pedestrian(path, YieldConfig(enabled=False)), np.array([2.0, 0.0]), 6.0)
+    np.testing.assert_allclose(blind, want, atol=1e-12)  # walks through the robot
+    clear = _walk(Pedestrian(path), np.array([2.0, 1.5]), 6.0)  # 1.5 m beside the line
+    np.testing.assert_allclose(clear, want, atol=1e-12)
+    behind = _walk(Pedestrian(path), np.array([-1.0, 0.0]), 6.0)
+    np.testing.assert_allclose(behind, want, atol=1e-12)
+
+
+@pytest.mark.parametrize("lateral", [0.0, 0.3, -0.3])
+def test_walker_gives_way_to_a_robot_on_the_path_and_rejoins_it(lateral):
+    cfg = YieldConfig()
+    path = PersonPath(((0.0, 0.0, 0.0), (5.0, 0.0, 0.0)), speed=1.0)
+    robot = np.array([2.5, lateral])
+    walker = Pedestrian(path, cfg)
+    pts = _walk(walker, robot, 15.0)
+    d = np.linalg.norm(pts - robot, axis=1)
+    assert d.min() >= cfg.stop_m - 0.01, d.min()  # never walks into the robot
+    # steps away from the robot's side (to the right when it is dead ahead)
+    side = pts[np.argmin(np.abs(pts[:, 0] - robot[0])), 1]
+    assert side * (1.0 if lateral < 0.0 else -1.0) > 0.4, side
+    np.testing.assert_allclose(pts[-1], [5.0, 0.0], atol=1e-6)  # back on the path, arrived
+    speeds = np.linalg.norm(np.diff(pts, axis=0), axis=1) / DT
+    assert speeds.max() <= math.hypot(1.0, cfg.sidestep_mps) + 1e-6
+
+
+def test_standing_person_does_not_move_for_the_robot_and_walker_is_deterministic():
+    path = PersonPath(((0.0, 0.0, 3.0), (3.0, 0.0, 0.0)), speed=0.8)
+    pts = _walk(Pedestrian(path), np.array([0.5, 0.0]), 3.0)  # robot 0.5 m ahead
+    np.testing.assert_allclose(pts, 0.0, atol=1e-12)  # pausing at the start: stays
+    again = _walk(Pedestrian(path), np.array([0.5, 0.0]), 3.0)
+    np.testing.assert_array_equal(pts, again)
+    with pytest.raises(ConfigError):
+        YieldConfig(stop_m=1.5, slow_m=1.0)
+
+
+def test_world_person_gives_way_by_default_and_walks_blind_on_request():
+    assert WorldConfig().person_yield.enabled
+    world = World(WorldConfig(seed=3, person="straight", person_yield=YieldConfig(enabled=False)))
+    try:
+        for _ in range(10):
+            world.step_control()
+        t = world.time - world.config.physics_dt
+        np.testing.assert_allclose(world.person_pose()[:2], world.person_path.position(t))
+    finally:
+        world.close()
