@@ -1,6 +1,7 @@
 """``pepper-task bench person``: people perception, person following and box delivery.
 
-Trial ``i`` runs seed ``S + i`` with person scenario ``SCENARIOS[i % 4]`` and is two seeded
+Trial ``i`` runs seed ``S + i`` with person scenario ``scenarios[i % len(scenarios)]``
+(``--scenarios``, default ``SCENARIOS``) and is two seeded
 episodes of the MuJoCo world, one after the other in the same worker:
 
 1. **follow** (``sim.world.World``, ``--duration`` s): the robot searches by turning in place
@@ -16,6 +17,10 @@ episodes of the MuJoCo world, one after the other in the same worker:
    modules of :func:`pepper_task.delivery.build_delivery_modules` with the mission's
    ``[delivery]`` and ``[tree]`` settings, until it ends or its stage timeout. The simulated
    person takes the box when it is released within reach (:class:`sim.handover.PersonHandover`).
+
+The simulated person gives way to the robot as pedestrians do (:class:`sim.person.Pedestrian`);
+``--blind-walkers`` makes them walk their path whatever is on it (the worst case: a person
+walking back through the robot at up to 1 m/s, faster than the base).
 
 Measured against the simulator's truth (allowed here, in a benchmark):
 
@@ -61,6 +66,7 @@ from pepper_task.errors import ConfigError
 HELP = "measure people detection, person following and box delivery in the simulated world"
 
 SCENARIOS = ("static", "straight", "turning", "stopping")
+WALKS = ("static", "straight", "turning", "stopping", "leave_and_return")  # --scenarios choices
 FLOOR_BOX_Z = 0.2  # [m] a box centre below this lies on the floor (half height 0.05 m)
 
 
@@ -79,6 +85,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--config", type=Path, default=None, help="mission TOML (default: built-in defaults)"
     )
+    parser.add_argument(
+        "--scenarios",
+        default=",".join(SCENARIOS),
+        help=f"comma-separated person scenarios cycled over the trials, of {', '.join(WALKS)} "
+        f"(default {','.join(SCENARIOS)})",
+    )
+    parser.add_argument(
+        "--blind-walkers",
+        action="store_true",
+        help="the person does not give way to the robot (worst case)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
 
@@ -94,17 +111,24 @@ def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
     return abs(math.atan2(p_c[0], p_c[2])) + math.atan2(0.35, d) < half_fov
 
 
-def run_follow_trial(seed: int, scenario: str, duration: float) -> dict[str, Any]:
-    """Follow-only episode of ``duration`` [s]; returns the raw measurements."""
+def run_follow_trial(
+    seed: int, scenario: str, duration: float, blind: bool = False
+) -> dict[str, Any]:
+    """Follow-only episode of ``duration`` [s]; returns the raw measurements.
+
+    ``blind``: the person walks their path without giving way to the robot."""
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()  # a spawned worker imports mujoco afresh
     from pepper_task.person_follower import PersonFollower
     from sim.ground_truth import GroundTruth
+    from sim.person import YieldConfig
     from sim.robot import SimRobot
     from sim.world import World, WorldConfig
 
-    world = World(WorldConfig(seed=seed, person=scenario))
+    world = World(
+        WorldConfig(seed=seed, person=scenario, person_yield=YieldConfig(enabled=not blind))
+    )
     try:
         robot = SimRobot(world)
         truth = GroundTruth(world)
@@ -155,7 +179,11 @@ def run_follow_trial(seed: int, scenario: str, duration: float) -> dict[str, Any
 
 
 def run_delivery_trial(
-    seed: int, scenario: str, config_path: Path | None = None, max_time: float | None = None
+    seed: int,
+    scenario: str,
+    config_path: Path | None = None,
+    max_time: float | None = None,
+    blind: bool = False,
 ) -> dict[str, Any]:
     """Scripted lifted box, then the mission's ``6 Deliver`` subtree; returns the outcome.
 
@@ -185,7 +213,11 @@ def run_delivery_trial(
     config = load_config(config_path)
     tree_cfg = config.tree
     budget = float(max_time) if max_time is not None else float(tree_cfg.timeouts.deliver)
-    world = make_world(config.world, seed, person=scenario)
+    from sim.person import YieldConfig
+
+    world = make_world(
+        config.world, seed, person=scenario, person_yield=YieldConfig(enabled=not blind)
+    )
     try:
         robot, truth = SimRobot(world), GroundTruth(world)
         handover = PersonHandover(world)
@@ -245,14 +277,15 @@ def run_trial(
     duration: float,
     config_path: Path | None = None,
     deliver_time: float | None = None,
+    blind: bool = False,
 ) -> dict[str, Any]:
     """One trial: the follow episode, then the delivery episode, of the same seed."""
-    follow = run_follow_trial(seed, scenario, duration)
-    deliver = run_delivery_trial(seed, scenario, config_path, deliver_time)
+    follow = run_follow_trial(seed, scenario, duration, blind)
+    deliver = run_delivery_trial(seed, scenario, config_path, deliver_time, blind)
     return {"seed": seed, "scenario": scenario, **follow, **deliver}
 
 
-def _trial_job(job: tuple[int, str, float, Path | None, float | None]) -> dict[str, Any]:
+def _trial_job(job: tuple[int, str, float, Path | None, float | None, bool]) -> dict[str, Any]:
     return run_trial(*job)
 
 
@@ -304,7 +337,8 @@ def _meta(args: argparse.Namespace) -> dict[str, Any]:
         "duration_s": args.duration,
         "deliver_time_s": args.deliver_time,
         "config": str(args.config) if args.config is not None else None,
-        "scenarios": list(SCENARIOS),
+        "scenarios": list(_scenarios(args.scenarios)),
+        "person_gives_way": not args.blind_walkers,
         "episodes": (
             "each trial = a follow-only episode (sim.world.World, --duration s, no arm/box: "
             "detection_rate, position_err_m_median, follow_distance_err_m_median, "
@@ -350,6 +384,15 @@ def _print_trial(i: int, t: dict[str, Any]) -> None:
     )
 
 
+def _scenarios(text: str) -> tuple[str, ...]:
+    """``--scenarios`` parsed and checked (one-line ConfigError)."""
+    names = tuple(n.strip() for n in str(text).split(",") if n.strip())
+    bad = [n for n in names if n not in WALKS]
+    if not names or bad:
+        raise ConfigError(f"--scenarios: unknown {bad or text!r}; choose from {', '.join(WALKS)}")
+    return names
+
+
 def main(args: argparse.Namespace) -> int:
     if args.trials < 1 or not args.duration > 0.0 or args.jobs < 1:
         raise ConfigError("--trials and --jobs must be >= 1 and --duration > 0")
@@ -359,15 +402,17 @@ def main(args: argparse.Namespace) -> int:
         from pepper_task.config import load_config
 
         load_config(args.config)  # bad files fail here with one line, before any trial
+    scenarios = _scenarios(args.scenarios)
     from tqdm import tqdm
 
     jobs = [
         (
             args.seed + i,
-            SCENARIOS[i % len(SCENARIOS)],
+            scenarios[i % len(scenarios)],
             float(args.duration),
             args.config,
             args.deliver_time,
+            bool(args.blind_walkers),
         )
         for i in range(args.trials)
     ]

@@ -73,7 +73,15 @@ def test_summary_aggregates_rates_medians_and_minima() -> None:
 def test_one_short_trial_delivers_to_a_standing_person(tmp_path: Path, capsys) -> None:
     out = tmp_path / "person.json"
     args = argparse.Namespace(
-        trials=1, seed=0, duration=4.0, deliver_time=60.0, config=None, out=out, jobs=1
+        trials=1,
+        seed=0,
+        duration=4.0,
+        deliver_time=60.0,
+        config=None,
+        out=out,
+        jobs=1,
+        scenarios="static,leave_and_return",
+        blind_walkers=False,
     )
     assert main(args) == 0
     s = json.loads(out.read_text())
@@ -92,4 +100,23 @@ def test_one_short_trial_delivers_to_a_standing_person(tmp_path: Path, capsys) -
     assert t["deliver_min_distance_m"] >= 0.5  # DeliveryConfig.handover_safety_m
     assert t["grasp_lift_m"] > 0.08  # the set-up lifted the box
     assert s["meta"]["trials"] == 1 and "episodes" in s["meta"]
+    assert s["meta"]["scenarios"] == ["static", "leave_and_return"]
+    assert s["meta"]["person_gives_way"] is True
     assert "delivered True" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("scenarios", ["", "static,dancing", "absent"])
+def test_unknown_scenarios_fail_with_one_line(scenarios: str) -> None:
+    args = argparse.Namespace(
+        trials=1,
+        seed=0,
+        duration=4.0,
+        deliver_time=None,
+        config=None,
+        out=None,
+        jobs=1,
+        scenarios=scenarios,
+        blind_walkers=True,
+    )
+    with pytest.raises(ConfigError, match="--scenarios"):
+        main(args)
