@@ -35,7 +35,7 @@ from perception.people import PeopleDetector
 from perception.people_tracker import PeopleTracker, PersonStillDetector
 from servo.config import JointServoConfig, ServoConfig, ServoDofs
 from servo.follow import FollowConfig, FollowServo
-from servo.frames import inv, make_pose, pose_error
+from servo.frames import PoseHistory, inv, make_pose, pose_error
 from servo.ik import CartesianMove, JointMove, MoveCommand, posture_move, solve_ik
 from servo.kinematics import KinematicModel
 from servo.laws import POSTURE_JOINTS, ArmRaiseMotion, BaseLaw, HandLaw
@@ -284,6 +284,10 @@ class PersonTrackerAdapter:
         self._depth_seq = -1
         self.coast = 0.6  # [s] a confirmed track missed for less than this stays "visible"
         self.last = PersonObservation("lost", None, "no depth frame processed yet")
+        # base and depth camera poses of the recent steps: a frame is placed with the poses
+        # of its capture time (servo.frames.PoseHistory)
+        self._odom_history = PoseHistory()
+        self._depth_history = PoseHistory()
 
     def camera_in_base(self, frame: str) -> np.ndarray:
         """``bMc`` of a camera frame from the model at the measured posture."""
@@ -299,11 +303,14 @@ class PersonTrackerAdapter:
         """Update on the newest depth frame (once per frame) and report the target."""
         frame = self.robot.depth_frame()
         odomMb = odometry_pose(self.robot)
+        now = float(self.robot.time)
+        self._odom_history.add(now, odomMb)
+        self._depth_history.add(now, self.camera_in_base(DEPTH_FRAME))
         if frame is not None and frame.seq != self._depth_seq:
             self._depth_seq = frame.seq
-            bMd = self.camera_in_base(DEPTH_FRAME)
+            bMd = self._depth_history.at(frame.stamp)
             result = self.detector.detect(frame.depth, frame.intrinsics, bMd, stamp=frame.stamp)
-            self.tracker.update(result.detections, frame.stamp, odomMb)
+            self.tracker.update(result.detections, frame.stamp, self._odom_history.at(frame.stamp))
         target = self.tracker.select_target(self.target_id, odomMb)
         recent = target is not None and self.robot.time - target.last_seen <= self.coast
         if target is None or not (target.visible or recent):
@@ -312,6 +319,7 @@ class PersonTrackerAdapter:
             self.last = PersonObservation("lost", None, why)
             return self.last
         self.target_id = target.track_id
+        target = target.at(self.robot.time)  # over the depth frame's latency
         p_b = np.asarray(target.position_in_base(odomMb), dtype=float).ravel()
         v_b = np.asarray(target.velocity_in_base(odomMb), dtype=float).ravel()[:2]
         bMp = make_pose(np.eye(3), [p_b[0], p_b[1], 0.0])

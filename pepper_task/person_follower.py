@@ -20,7 +20,10 @@ at every control step what it is doing and why (``status`` one of ``FOLLOWER_STA
 
 The follower reads the robot (``depth_frame()``, ``base_odometry()``, ``time``) but does not
 command it: the caller applies ``base_velocity``. The depth camera's pose in the base,
-``bMc``, comes from the caller (the kinematic model at the measured head angles).
+``bMc``, comes from the caller (the kinematic model at the measured head angles). Both it and
+the odometry are recorded every step (:class:`servo.frames.PoseHistory`) so that a depth frame
+is placed with the base and camera poses of its capture time, not of the (100 ms later)
+control step that processes it.
 Time is the simulation clock (``robot.time``).
 """
 
@@ -35,6 +38,7 @@ from pepper_task.errors import ConfigError
 from perception.people import PeopleDetectionResult, PeopleDetector
 from perception.people_tracker import PeopleTracker
 from servo.follow import FollowCommand, FollowServo
+from servo.frames import PoseHistory
 
 FOLLOWER_STATUSES = (
     "searching",
@@ -142,6 +146,9 @@ class PersonFollower:
         self._failure: FollowerStep | None = None
         self._last_seq = -1
         self._last_result: PeopleDetectionResult | None = None
+        self._odom_history = PoseHistory()  # odomMb over the last 2 s
+        self._camera_history = PoseHistory()  # bMc over the last 2 s
+        self.servo.reset()
 
     @property
     def last_detection(self) -> PeopleDetectionResult | None:
@@ -155,13 +162,15 @@ class PersonFollower:
             f = self._failure
             return FollowerStep(f.status, f.reason, (0.0, 0.0, 0.0), now, f.target_id)
         odomMb = odometry_pose(self.robot.base_odometry())
+        self._odom_history.add(now, odomMb)
+        self._camera_history.add(now, bMc)
         result = None
         frame = self.robot.depth_frame()
         if frame is not None and frame.seq != self._last_seq:
             self._last_seq = frame.seq
-            result = self.detector.detect_frame(frame, bMc)
+            result = self.detector.detect_frame(frame, self._camera_history.at(frame.stamp))
             self._last_result = result
-            self.tracker.update(result.detections, frame.stamp, odomMb)
+            self.tracker.update(result.detections, frame.stamp, self._odom_history.at(frame.stamp))
 
         if self.target_id is not None and self.tracker.track(self.target_id) is None:
             dropped = self.tracker.dropped_track(self.target_id)

@@ -76,3 +76,63 @@ def pose_error(aMb: np.ndarray, aMb_ref: np.ndarray) -> tuple[float, float]:
     """Translation error [m] and rotation error [rad] between two poses of the same frame."""
     d = inv(aMb_ref) @ aMb
     return float(np.linalg.norm(d[:3, 3])), float(np.linalg.norm(thetau(d[:3, :3])))
+
+
+def interpolate_pose(aMb0: np.ndarray, aMb1: np.ndarray, s: float) -> np.ndarray:
+    """Pose a fraction ``s`` in [0, 1] of the way from ``aMb0`` to ``aMb1``.
+
+    Translation linear, rotation along the geodesic: ``R(s) = R0 exp(s thetau(R0^T R1))``.
+    """
+    R0, R1 = aMb0[:3, :3], aMb1[:3, :3]
+    R = R0 @ exp_rot(float(s) * thetau(R0.T @ R1))
+    return make_pose(R, (1.0 - s) * aMb0[:3, 3] + s * aMb1[:3, 3])
+
+
+class PoseHistory:
+    """The recent poses of a moving frame, to look one up at a sensor's capture time.
+
+    A camera frame describes the scene at its capture time, which lags the control time
+    (our depth camera: 100 ms); moving its detections with the pose of *now* turns the robot's
+    own motion over the latency into apparent motion of what was seen. ``add(t, aMb)`` at
+    every control step, ``at(t_capture)`` interpolates between the two poses around it
+    (:func:`interpolate_pose`); outside the recorded span it returns the nearest end.
+    """
+
+    def __init__(self, span_s: float = 2.0) -> None:
+        self.span_s = float(span_s)  # [s] poses older than this (from the newest) are dropped
+        self._t: list[float] = []
+        self._M: list[np.ndarray] = []
+
+    def clear(self) -> None:
+        """Forget every pose."""
+        self._t.clear()
+        self._M.clear()
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def add(self, t: float, aMb: np.ndarray) -> None:
+        """Record ``aMb`` at time ``t`` [s]; a time not after the newest replaces the history
+        from that time on (a clock reset starts over)."""
+        t = float(t)
+        while self._t and self._t[-1] >= t:
+            self._t.pop()
+            self._M.pop()
+        self._t.append(t)
+        self._M.append(np.array(aMb, dtype=float))
+        while self._t[-1] - self._t[0] > self.span_s:
+            self._t.pop(0)
+            self._M.pop(0)
+
+    def at(self, t: float) -> np.ndarray:
+        """``aMb`` at time ``t`` [s] (NaN: the oldest); ``LookupError`` if none was recorded."""
+        if not self._t:
+            raise LookupError("pose history is empty")
+        ts = self._t
+        if not t > ts[0]:  # also NaN
+            return self._M[0].copy()
+        if t >= ts[-1]:
+            return self._M[-1].copy()
+        k = int(np.searchsorted(ts, t))  # ts[k - 1] < t <= ts[k]
+        s = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
+        return interpolate_pose(self._M[k - 1], self._M[k], s)

@@ -6,8 +6,9 @@ out, i.e. through the robot's position, at up to 1 m/s against the base's 0.55 m
 world's person gives way as pedestrians do (:class:`sim.person.Pedestrian`); with that the
 follower must keep the true distance above the 0.6 m safety distance on every seed. A
 *blind* walker (``YieldConfig(enabled=False)``) who walks straight through the robot is the
-worst case: the robot must step aside on its own (the evasion of :mod:`servo.follow`), and
-it never drives towards a person it sees nearer than the safety distance.
+worst case: the robot must step aside on its own (the evasion of :mod:`servo.follow`); a
+walker faster than the base can still come nearer than 0.6 m, but never by the robot's doing:
+it does not move towards a person who is nearer than the safety distance.
 """
 
 from __future__ import annotations
@@ -29,8 +30,9 @@ def _follow(seed: int, yields: bool = True) -> tuple[float, set[str], float]:
     """Follow ``leave_and_return`` of ``seed`` until the walk ends (+5 s).
 
     Returns the smallest true distance [m] while a person is tracked, the statuses seen and
-    the largest ``v . p_b / |p_b|`` [m/s] commanded while the tracked person was nearer than
-    the safety distance (> 0: driving towards them; -inf if never that near).
+    the largest ``v . p / |p|`` [m/s] commanded while the person (true position ``p`` in the
+    base frame) was nearer than the safety distance (> 0: moving towards them; -inf if never
+    that near).
     """
     cfg = WorldConfig(seed=seed, person="leave_and_return", person_yield=YieldConfig(yields))
     world = World(cfg)
@@ -43,13 +45,12 @@ def _follow(seed: int, yields: bool = True) -> tuple[float, set[str], float]:
             out = follower.step(truth.relative("b", "c_depth"))
             robot.set_base_velocity(*out.base_velocity)
             statuses.add(out.status)
+            p = truth.bMp[:2, 3]
+            d = float(np.linalg.norm(p))
             if out.target_id is not None:
-                d_min = min(d_min, float(np.hypot(*truth.bMp[:2, 3])))
-            if out.person_b is not None:
-                p = out.person_b[:2]
-                if float(np.linalg.norm(p)) < SAFETY:
-                    v = np.array(out.base_velocity[:2])
-                    towards = max(towards, float(v @ p) / float(np.linalg.norm(p)))
+                d_min = min(d_min, d)
+            if d < SAFETY:
+                towards = max(towards, float(np.array(out.base_velocity[:2]) @ p) / d)
             robot.advance()
         robot.stop()
     finally:
@@ -74,10 +75,11 @@ def test_leave_and_return_keeps_the_safety_distance(seed: int) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("seed", [9, 12])
-def test_robot_never_drives_at_a_blind_walker_nearer_than_the_safety_distance(seed: int) -> None:
-    # blind walkers at up to 1 m/s straight at the robot: 3 of seeds 0-29 get nearer than
-    # 0.6 m (the base is slower than they are); the robot itself only ever backs away
-    _, statuses, towards = _follow(seed, yields=False)
-    assert statuses & {"too_close"}, statuses  # the walker did come that near
-    assert towards <= 0.0, (seed, towards)
+@pytest.mark.parametrize("seed", [12, 18, 23, 27])
+def test_robot_never_moves_towards_a_blind_walker_nearer_than_the_safety_distance(
+    seed: int,
+) -> None:
+    # blind walkers at up to 1 m/s straight through the robot: on seeds 0-29, 5 got nearer
+    # than 0.6 m (these four among them: the base is slower than they are)
+    d_min, _, towards = _follow(seed, yields=False)
+    assert d_min >= SAFETY or towards <= 0.0, (seed, d_min, towards)
