@@ -28,7 +28,7 @@ Measured against the simulator's truth (allowed here, in a benchmark):
   a detection lies within 0.3 m of the true person, over all such frames;
 - ``position_err_m_median`` (follow): median horizontal error of those detections [m];
 - ``follow_distance_err_m_median`` (follow): median ``|d - Z*|`` once the servo first
-  converged [m];
+  converged [m]; ``follow_distance_err_m_max``: the largest of them over every trial [m];
 - ``min_distance_m`` (follow): smallest true robot-person distance while following [m];
 - ``delivery_success_rate`` (deliver): trials whose box ended with the person (taken by the
   person and held there, above ``HandoverConfig.min_height``, not on the floor) over all
@@ -294,6 +294,11 @@ def _median(values: Iterable[float]) -> float:
     return float(np.median(v)) if v else math.nan
 
 
+def _finite_max(values: Iterable[float]) -> float:
+    v = [x for x in values if math.isfinite(x)]
+    return max(v) if v else math.nan
+
+
 def _finite_min(values: Iterable[float]) -> float:
     v = [x for x in values if math.isfinite(x)]
     return min(v) if v else math.nan
@@ -316,6 +321,7 @@ def summarize(trials: Sequence[dict[str, Any]], meta: dict[str, Any]) -> dict[st
         "detection_rate": detected / in_view if in_view else 0.0,
         "position_err_m_median": _median(e for t in trials for e in t["position_err_m"]),
         "follow_distance_err_m_median": _median(e for t in trials for e in t["follow_err_m"]),
+        "follow_distance_err_m_max": _finite_max(e for t in trials for e in t["follow_err_m"]),
         "min_distance_m": _finite_min(t["min_distance_m"] for t in trials),
         "delivery_success_rate": len(delivered) / n,
         "delivery_time_s_median": _median(t["deliver_time_s"] for t in delivered),
@@ -440,6 +446,7 @@ def main(args: argparse.Namespace) -> int:
         "detection_rate",
         "position_err_m_median",
         "follow_distance_err_m_median",
+        "follow_distance_err_m_max",
         "min_distance_m",
         "delivery_success_rate",
         "delivery_time_s_median",

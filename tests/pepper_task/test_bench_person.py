@@ -46,7 +46,14 @@ def _trial(seed: int, delivered: bool, **over: object) -> dict:
 def test_summary_aggregates_rates_medians_and_minima() -> None:
     trials = [
         _trial(0, True, deliver_time_s=10.0, deliver_min_distance_m=0.7),
-        _trial(1, False, frames_in_view=20, frames_detected=20, min_distance_m=0.9),
+        _trial(
+            1,
+            False,
+            frames_in_view=20,
+            frames_detected=20,
+            min_distance_m=0.9,
+            follow_err_m=[0.02, 0.25, math.nan],
+        ),
         _trial(2, True, deliver_time_s=16.0, position_err_m=[0.05], follow_err_m=[]),
         _trial(3, False, min_distance_m=math.nan, deliver_min_distance_m=math.nan),
     ]
@@ -55,6 +62,7 @@ def test_summary_aggregates_rates_medians_and_minima() -> None:
     # detections: 0.01, 0.03 (x3 trials) and 0.05 -> median of 7 values
     np.testing.assert_allclose(s["position_err_m_median"], 0.03, atol=1e-12)
     np.testing.assert_allclose(s["follow_distance_err_m_median"], 0.04, atol=1e-12)
+    np.testing.assert_allclose(s["follow_distance_err_m_max"], 0.25, atol=1e-12)  # NaN skipped
     np.testing.assert_allclose(s["min_distance_m"], 0.9, atol=1e-12)  # NaN skipped
     np.testing.assert_allclose(s["delivery_success_rate"], 0.5, atol=1e-12)
     np.testing.assert_allclose(s["delivery_time_s_median"], 13.0, atol=1e-12)  # delivered only
