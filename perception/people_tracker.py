@@ -28,9 +28,9 @@ innovations of a consistent filter are white, so both
     eps_1 = y_k^T S_k^-1 y_k                                          (chi^2, 2 dof)
     eps_2 = (y_k + y_k-1)^T (S_k + S_k-1)^-1 (y_k + y_k-1)             (chi^2, 2 dof)
 
-stay below ``maneuver_chi2`` but for one frame in a thousand; a manoeuvre makes consecutive
-innovations point the same way, so ``eps_2`` grows with the square of the window while
-noise does not. On detection that step is re-predicted with the manoeuvre noise
+stay below ``maneuver_chi2`` but for about two frames in a thousand; a manoeuvre makes
+consecutive innovations point the same way, so ``eps_2`` grows with the square of the window
+while noise does not. On detection that step is re-predicted with the manoeuvre noise
 ``sigma_m >= sigma_a`` (``P += Q(sigma_m^2 - sigma_a^2, dt)``, the same as predicting with
 ``Q(sigma_m^2, dt)`` since ``F s`` does not depend on ``Q``) before the correction, the
 track is flagged ``maneuvering`` and the window restarts.

@@ -222,11 +222,6 @@ class Pedestrian:
         self._tau = float(t)
         self._offset = np.zeros(2)
 
-    @property
-    def progress_time(self) -> float:
-        """``tau`` [s]: the path time the person has reached (``<= t`` once they waited)."""
-        return self._tau
-
     def pose(self) -> tuple[float, float, float]:
         """(x [m], y [m], yaw [rad]) now."""
         x, y, yaw = self.path.pose(self._tau)

@@ -113,3 +113,23 @@ def test_config_rejects_bad_evasion_settings() -> None:
         FollowConfig(evade_horizon_s=0.0)
     with pytest.raises(ConfigError):
         FollowConfig(evade_margin_m=-0.1)
+
+
+def test_evasion_keeps_its_side_while_the_offset_flips_and_forgets_it_after() -> None:
+    servo = FollowServo()
+    w = np.array([-1.0, 0.0])  # walking at the robot along -x
+    first = servo.step(np.array([1.2, -0.02]), w)  # robot 2 cm right of the walker's line
+    assert first.status == "evading" and first.base_velocity[1] > 0.3  # steps further: +y
+    for k, y in enumerate([0.02, -0.01, 0.03, 0.01]):  # noise flips the offset's sign
+        out = servo.step(np.array([1.1 - 0.1 * k, y]), w)
+        assert out.status in ("evading", "too_close")
+        assert out.base_velocity[1] > 0.3, (k, out.base_velocity)  # same side
+        assert float(np.array(out.base_velocity[:2]) @ [1.1 - 0.1 * k, y]) <= 0.0
+    calm = servo.step(np.array([2.5, 0.0]), np.array([0.0, 0.0]))  # nobody approaching
+    assert calm.status in ("following", "converged")
+    again = servo.step(np.array([1.2, 0.02]), w)  # a new evasion takes the new offset's side
+    assert again.base_velocity[1] < -0.3
+    # the robot is at -p from the person; the left of a walker heading -x is -y
+    assert FollowServo.offset_side(np.array([1.0, -0.5]), w) == -1.0  # robot at +y: right
+    assert FollowServo.offset_side(np.array([1.0, 0.5]), w) == 1.0
+    assert FollowServo.offset_side(np.array([1.0, 0.0]), w) == 1.0  # on the line: left
