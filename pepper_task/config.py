@@ -345,6 +345,7 @@ class WorldSection(ConfigSection):
     light_range: tuple[float, float] = (0.5, 1.5)  # factor on the lights' diffuse colour
     person_kinds: tuple[str, ...] = DEFAULT_PERSON_KINDS  # one is drawn per seed
     person_start_time: float = 0.0  # [s] when the person starts walking
+    person_gives_way: bool = True  # false: the person walks through the robot (sim.person)
     calibration_scale: float = 1.0  # CalibrationError.sample scale (1: ~1 deg, ~1 cm)
 
     def __post_init__(self) -> None:
@@ -391,6 +392,7 @@ class WorldSection(ConfigSection):
         the robot's start pose relative to the box where ``WorldConfig`` draws it; else
         :meth:`robot_start` places the robot once the box is placed,
         :func:`pepper_task.run_cmd.make_world`)."""
+        from sim.person import YieldConfig
         from sim.world import WorldConfig
 
         kwargs: dict[str, Any] = {
@@ -402,6 +404,7 @@ class WorldSection(ConfigSection):
             "light_range": self.light_range,
             "person": self.person_kind(seed),
             "person_start_time": self.person_start_time,
+            "person_yield": YieldConfig(enabled=self.person_gives_way),
         }
         known = {f.name for f in dataclasses.fields(WorldConfig)}
         if "robot_placement" in known:  # the world draws the start pose relative to the box

@@ -183,6 +183,8 @@ def test_world_section_maps_onto_the_world_config() -> None:
     wc = section.world_config(5)
     assert wc.seed == 5 and wc.person == "static"
     assert wc.box_x_range == section.box_x_range and wc.light_range == section.light_range
+    assert wc.person_yield.enabled
+    assert not WorldSection(person_gives_way=False).world_config(5).person_yield.enabled
     if hasattr(wc, "robot_heading_range"):
         np.testing.assert_allclose(wc.robot_heading_range, np.radians([-30.0, 10.0]))
         np.testing.assert_allclose(wc.robot_bearing_range, np.radians([-20.0, 20.0]))
