@@ -231,6 +231,32 @@ def _write_tree(root: py_trees.behaviour.Behaviour, out: Path) -> None:
             )
 
 
+def release_box_tracker(delivery: Any, perception: str, truth: Any) -> Any:
+    """The box tracker of the retract's release check (:class:`pepper_task.delivery.
+    ConfirmedRetract`): a second :class:`perception.box_tracker.BoxTracker` for the
+    ``release_camera`` images, or the labelled truth test mode's tracker of that camera."""
+    if perception == "truth":
+        from pepper_task.truth_perception import TruthBoxTracker
+
+        return TruthBoxTracker(truth, "c_top" if delivery.release_camera == "CameraTop" else "c")
+    from perception.box_tracker import BoxTracker
+
+    return BoxTracker()
+
+
+def release_report(retract: Any) -> dict[str, Any] | None:
+    """What the retract's vision release check saw (None without one, or before it ran):
+    ``verdict`` ("confirmed" or why not), frames processed and box sightings."""
+    evidence = getattr(retract, "evidence", None)
+    if evidence is None or not evidence.frames:
+        return None
+    return {
+        "verdict": evidence.verdict or "not finished",
+        "frames": int(evidence.frames),
+        "box_sightings": len(evidence.box_b),
+    }
+
+
 def make_world(world: WorldSection, seed: int, **overrides: object) -> Any:
     """The seeded :class:`sim.world.World` of episode ``seed`` for the ``[world]`` section.
 
@@ -402,10 +428,13 @@ def _run_mission(
         box_tracker = BoxTracker()
         hand_tracker = HandTracker(robot.camera_intrinsics("CameraBottom"))
     mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=method)
-    # stage 6 (pepper_task/delivery.py); the retract's vision release check is left out: its
-    # top-camera box tracking was verified with the truth test mode only
+    # stage 6 (pepper_task/delivery.py); the retract confirms the release by vision with a
+    # box tracker of its own on the release camera (the person holds the box up ahead)
     delivery = build_delivery_modules(
-        robot, model, box_tracker=None, config=config.delivery.delivery_config()
+        robot,
+        model,
+        box_tracker=release_box_tracker(config.delivery.delivery_config(), perception, truth),
+        config=config.delivery.delivery_config(),
     )
     modules = delivery.into(mission.modules, open_loop_reach=mission.open_loop, look=mission.look)
     reset_blackboard()
@@ -553,6 +582,7 @@ def _run_mission(
         "stages": stages,
         "timeouts": outcome.timeouts if outcome is not None else {},
         "robot_stopped": bool(robot.is_stopped()),
+        "release_check": release_report(delivery.retract),
         "episode": {
             "box_xyyaw": [round(float(v), 4) for v in world.episode.box_xyyaw],
             "robot_xyyaw": [round(float(v), 4) for v in world.episode.robot_xyyaw],

@@ -50,16 +50,21 @@ def _in_view(cM: np.ndarray, K: CameraIntrinsics, margin: float = 5.0) -> bool:
 
 
 class TruthBoxTracker:
-    """``process`` returning the true cMo when the box is in view (test mode)."""
+    """``process`` returning the true cMo when the box is in view (test mode).
 
-    def __init__(self, truth: GroundTruth) -> None:
+    ``camera``: the frame letter of :class:`sim.ground_truth.GroundTruth` whose images are
+    processed, ``"c"`` (CameraBottom, the default) or ``"c_top"`` (CameraTop).
+    """
+
+    def __init__(self, truth: GroundTruth, camera: str = "c") -> None:
         self.truth = truth
+        self.camera = camera
 
     def process(
         self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
     ) -> TruthBoxObservation:
-        """The true box pose in the bottom camera."""
-        cMo = self.truth.cMo
+        """The true box pose in the camera."""
+        cMo = self.truth.relative(self.camera, "o")
         if not _in_view(cMo, intrinsics):
             return TruthBoxObservation("not_in_view", None, 0.0, "box outside the image", stamp)
         return TruthBoxObservation("tracking", cMo, 1.0, "", stamp)

@@ -182,11 +182,12 @@ class YieldConfig:
     sidestep_mps: float = 0.4  # lateral speed of the side step, and of rejoining the path [m/s]
     slow_m: float = 1.3  # in the way and nearer than this: walk slower ... [m]
     stop_m: float = 0.85  # ... down to standing still at this distance [m]
+    face_m: float = 2.0  # a standing person turns to face a robot nearer than this [m]
 
     def __post_init__(self) -> None:
         if not (0.0 < self.stop_m < self.slow_m and self.pass_m > 0.0):
             raise ConfigError(f"person yield: need 0 < stop_m < slow_m and pass_m > 0: {self}")
-        if not (self.lookahead_m > 0.0 and self.sidestep_mps > 0.0):
+        if not (self.lookahead_m > 0.0 and self.sidestep_mps > 0.0 and self.face_m >= 0.0):
             raise ConfigError(f"person yield: lookahead and sidestep speed must be > 0: {self}")
 
 
@@ -206,7 +207,9 @@ class Pedestrian:
 
     Otherwise the offset returns to the path at ``sidestep_mps`` once the robot is behind
     (or the person stands) and farther than ``slow_m``. A standing person (pause, or the end of
-    the path) does not move for the robot.
+    the path) does not move for the robot, but turns (at the path's ``turn_rate``) to face it
+    once it is nearer than ``face_m``, as people face someone who comes to them (and a
+    receiver faces the giver in a hand-over); walking, they face their way again.
     With ``YieldConfig(enabled=False)`` the walker is the path itself (``pose(t)``).
     Deterministic: the state depends only on the times and robot positions it was given.
     """
@@ -221,11 +224,12 @@ class Pedestrian:
         self._t = float(t)
         self._tau = float(t)
         self._offset = np.zeros(2)
+        self._yaw = float(self.path.yaw(self._tau))
 
     def pose(self) -> tuple[float, float, float]:
         """(x [m], y [m], yaw [rad]) now."""
-        x, y, yaw = self.path.pose(self._tau)
-        return float(x + self._offset[0]), float(y + self._offset[1]), float(yaw)
+        x, y = self.path.position(self._tau)
+        return float(x + self._offset[0]), float(y + self._offset[1]), self._yaw
 
     def advance(self, t: float, robot_xy: np.ndarray | None) -> tuple[float, float, float]:
         """Walk on to time ``t`` [s] with the robot's base at ``robot_xy`` (world, [m])."""
@@ -236,6 +240,7 @@ class Pedestrian:
         cfg = self.config
         if not cfg.enabled or robot_xy is None:
             self._tau += dt
+            self._yaw = float(self.path.yaw(self._tau))
             return self.pose()
         here = self.path.position(self._tau)
         step = self.path.position(self._tau + 1e-3) - here
@@ -259,4 +264,10 @@ class Pedestrian:
         if not in_way and behind and dist > cfg.slow_m and o > 0.0:
             self._offset = self._offset * max(0.0, 1.0 - cfg.sidestep_mps * dt / o)
         self._tau += rate * dt
+        goal = float(self.path.yaw(self._tau))
+        if n <= 1e-9 and dist < cfg.face_m:  # standing, the robot near: face it
+            goal = math.atan2(rel[1], rel[0])
+        err = _wrap(goal - self._yaw)
+        turn = self.path.turn_rate * dt
+        self._yaw = _wrap(self._yaw + max(-turn, min(turn, err)))
         return self.pose()

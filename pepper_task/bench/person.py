@@ -44,7 +44,8 @@ Measured against the simulator's truth (allowed here, in a benchmark):
 The controllers never read the truth: the truth sets the delivery scene up (scripted grasp),
 provides the labelled test-mode box and hand trackers of the grasp watch (the mission's
 ``--perception truth``; its grasp reference is the scripted grasp, not the hand servo's
-``oMhd``) and scores the outcome. Trials run in ``--jobs`` spawned worker processes (one GL
+``oMhd``) and scores the outcome. The retract's release check runs on a real box tracker
+(CameraTop), as in ``pepper-task run``. Trials run in ``--jobs`` spawned worker processes (one GL
 context each); each trial depends only on its seed and the options. The per-trial table and
 the summary are printed; ``--out`` gets the JSON.
 """
@@ -200,7 +201,7 @@ def run_delivery_trial(
     from pepper_task.config import load_config
     from pepper_task.delivery import build_delivery_modules
     from pepper_task.modules import VisionGraspMonitor, build_modules
-    from pepper_task.run_cmd import controller_calibration, make_world
+    from pepper_task.run_cmd import controller_calibration, make_world, release_box_tracker
     from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
     from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
@@ -229,7 +230,10 @@ def run_delivery_trial(
             robot, model, config.servo, TruthBoxTracker(truth), TruthHandTracker(truth)
         )
         delivery = build_delivery_modules(
-            robot, model, box_tracker=None, config=config.delivery.delivery_config()
+            robot,
+            model,
+            box_tracker=release_box_tracker(config.delivery.delivery_config(), "real", truth),
+            config=config.delivery.delivery_config(),
         )
         # the grasp watch's reference: the scripted grasp, taken at the first comparison
         modules = delivery.into(
@@ -360,7 +364,10 @@ def _meta(args: argparse.Namespace) -> dict[str, Any]:
             "tree.watch_grasp_while_delivering as configured, with the labelled truth test-mode "
             "box and hand trackers; grasp reference = the scripted grasp"
         ),
-        "release_check": "none (plain retract, as pepper-task run wires stage 6)",
+        "release_check": (
+            "the retract confirms the release by vision (pepper_task.delivery.ConfirmedRetract) "
+            "with a real box tracker on CameraTop, as pepper-task run wires stage 6"
+        ),
     }
 
 

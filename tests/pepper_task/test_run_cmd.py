@@ -154,6 +154,10 @@ def test_end_to_end_real_perception_delivers(tmp_path: Path) -> None:
     hand = report["stages"][3]
     assert hand["final_t_mm"] < 4.0 + 1e-6 and hand["final_r_deg"] < 3.0 + 1e-6
     assert report["robot_stopped"] is True
+    # the retract confirmed by vision (CameraTop box tracker) that the box stayed behind
+    release = report["release_check"]
+    assert release["verdict"] == "confirmed", release
+    assert release["box_sightings"] >= 4 and release["frames"] >= release["box_sightings"]
     assert not (out / "camera.gif").exists()
     # the hand-over pose: 0.75 m +- 0.06 m of the tracked body centre, never nearer than the
     # 0.5 m safety distance (the logged floor point lies ~0.1 m beyond the body centre)
