@@ -116,3 +116,17 @@ def test_world_person_gives_way_by_default_and_walks_blind_on_request():
         np.testing.assert_allclose(world.person_pose()[:2], world.person_path.position(t))
     finally:
         world.close()
+
+
+def test_standing_person_turns_to_face_a_robot_that_comes_near():
+    path = PersonPath(((0.0, 0.0, 0.0),), initial_yaw=0.0, turn_rate=2.0)  # faces +x
+    robot = np.array([0.0, 1.5])  # beside them (+y), within face_m
+    walker = Pedestrian(path)
+    yaws = [walker.advance(t, robot)[2] for t in np.arange(DT, 2.0, DT)]
+    assert yaws[-1] == pytest.approx(math.pi / 2, abs=1e-9)  # facing the robot
+    assert np.max(np.abs(np.diff(yaws))) <= 2.0 * DT + 1e-12  # at the path's turn rate
+    np.testing.assert_allclose(walker.pose()[:2], [0.0, 0.0], atol=1e-12)  # without moving
+    far = Pedestrian(path)
+    assert far.advance(1.0, np.array([0.0, 2.5]))[2] == pytest.approx(0.0)  # beyond face_m
+    blind = Pedestrian(path, YieldConfig(enabled=False))
+    assert blind.advance(1.0, robot)[2] == pytest.approx(0.0)
