@@ -88,7 +88,8 @@ class DeliveryConfig:
     release_gaze: tuple[tuple[str, float], ...] = (("HeadYaw", 0.0), ("HeadPitch", 0.2))  # [rad]
     release_camera: str = "CameraTop"  # the box, held by the person, is above the bottom view
     release_min_hand_motion_m: float = 0.08  # [m] the gripper must move this far ...
-    release_max_box_motion_m: float = 0.05  # [m] ... while the box moves less than this
+    release_max_box_motion_m: float = 0.05  # [m] ... while the box moves less than this ...
+    release_max_follow_ratio: float = 0.5  # ... or less than this fraction of the hand's motion
     release_min_views: int = 2  # box observations needed at the start and at the end
 
     def __post_init__(self) -> None:
@@ -109,9 +110,12 @@ class DeliveryConfig:
             self.search_turns,
             self.release_min_hand_motion_m,
             self.release_max_box_motion_m,
+            self.release_max_follow_ratio,
         )
         if min(positive) <= 0.0 or self.coast_s < 0.0 or self.release_min_views < 1:
             raise ConfigError(f"delivery: tolerances, gains, rates must be > 0: {self}")
+        if not self.release_max_follow_ratio < 1.0:
+            raise ConfigError(f"delivery: release_max_follow_ratio must be < 1: {self}")
         if self.release_camera not in ("CameraTop", "CameraBottom"):
             raise ConfigError(f"delivery: release_camera must be CameraTop or CameraBottom: {self}")
         if {j for j, _ in (*self.gaze, *self.release_gaze)} - set(HEAD_JOINTS):
@@ -328,7 +332,9 @@ class ConfirmedRetract:
     placed in the base frame, ``bMo = bMc(q) cMo``, next to the gripper ``bMg(q)`` (model,
     encoders). With ``k`` the first and last ``min_views`` sightings, the release is confirmed
     when the gripper moved away (``|dg| >= release_min_hand_motion_m``) while the box did not
-    follow (``|do| <= release_max_box_motion_m``). The box moving with the gripper, or too
+    follow: ``|do| <= max(release_max_box_motion_m, release_max_follow_ratio |dg|)`` (a box
+    still in the hand moves as far as the hand; the tracker's own drift on a box the hand
+    uncovers reached 6 cm over a 30 cm retract). The box moving with the gripper, or too
     few sightings, raise :class:`ReleaseNotConfirmed` at the end (the leaf fails with the
     reason).
     """
@@ -384,7 +390,7 @@ class ConfirmedRetract:
         dg, do = float(np.linalg.norm(g1 - g0)), float(np.linalg.norm(o1 - o0))
         if dg < cfg.release_min_hand_motion_m:
             return f"the hand moved only {100 * dg:.1f} cm while the box was seen"
-        if do > cfg.release_max_box_motion_m:
+        if do > max(cfg.release_max_box_motion_m, cfg.release_max_follow_ratio * dg):
             return f"box moved {100 * do:.1f} cm with the hand ({100 * dg:.1f} cm)"
         return ""
 

@@ -164,6 +164,12 @@ def test_release_verdict_from_box_and_gripper_motion() -> None:
     assert _check(_evidence(g, stays)) == ""
     follows = [[p[0] + 0.3, p[1], p[2] + 0.2] for p in g]  # rigidly with the hand
     assert "box moved 30.5 cm with the hand (30.5 cm)" in _check(_evidence(g, follows))
+    # a box estimate drifting 6 cm over the hand's 30.5 cm: released (< half the hand's motion)
+    drifts = [[0.60, -0.18, 0.99]] * 2 + [[0.66, -0.18, 0.99]] * 2
+    assert _check(_evidence(g, drifts)) == ""
+    # 0.6 of the hand's motion: it followed (more than half)
+    part = [list(np.array(stays[0]) + 0.6 * (np.array(p) - np.array(g[0]))) for p in g]
+    assert "box moved 18.3 cm with the hand (30.5 cm)" in _check(_evidence(g, part))
     assert "seen in 3 of 10 frames" in _check(_evidence(g[:3], stays[:3]))
     assert "moved only 0.0 cm" in _check(_evidence([g[0]] * 4, stays))
 
