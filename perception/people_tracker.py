@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -177,7 +177,6 @@ class _Track:
     maneuvering: bool = False
     dt: float = 0.0  # [s] of the newest prediction
     window: tuple[np.ndarray, np.ndarray] | None = None  # previous (y, S) of the eps_2 window
-    Q_extra: np.ndarray = field(default_factory=lambda: np.zeros((4, 4)))  # manoeuvre - nominal
 
 
 class PeopleTracker:
@@ -356,7 +355,6 @@ class PeopleTracker:
         return Q
 
     def _predict(self, tr: _Track, dt: float) -> None:
-        tr.Q_extra = np.zeros((4, 4))
         tr.dt = max(dt, 0.0)
         if dt <= 0.0:
             return
@@ -365,13 +363,17 @@ class PeopleTracker:
         F[0, 2] = F[1, 3] = dt
         tr.s = F @ tr.s
         tr.P = F @ tr.P @ F.T + self.white_acceleration_noise(cfg.accel_std**2, dt)
-        tr.Q_extra = self.white_acceleration_noise(cfg.maneuver_accel_std**2 - cfg.accel_std**2, dt)
+
+    def _maneuver_noise(self, tr: _Track) -> np.ndarray:
+        """``Q(sigma_m^2 - sigma_a^2, dt)`` of the newest prediction (module docstring)."""
+        cfg = self.config
+        return self.white_acceleration_noise(cfg.maneuver_accel_std**2 - cfg.accel_std**2, tr.dt)
 
     def _innovation(
         self, tr: _Track, z: np.ndarray, maneuver: bool = False
     ) -> tuple[np.ndarray, np.ndarray]:
         """``y = z - H s`` and ``S = H P H^T + R`` (with the manoeuvre noise if asked)."""
-        P = tr.P + tr.Q_extra if maneuver else tr.P
+        P = tr.P + self._maneuver_noise(tr) if maneuver else tr.P
         S = P[:2, :2] + np.eye(2) * self.config.meas_std_m**2
         return z - tr.s[:2], S
 
@@ -384,7 +386,7 @@ class PeopleTracker:
         tr.maneuvering = eps > self.config.maneuver_chi2
         tr.window = None if tr.maneuvering else (y, S)
         if tr.maneuvering:
-            tr.P = tr.P + tr.Q_extra
+            tr.P = tr.P + self._maneuver_noise(tr)
             y, S = self._innovation(tr, z)
         K = tr.P[:, :2] @ np.linalg.inv(S)  # (4, 2) Kalman gain P H^T S^-1
         tr.s = tr.s + K @ y

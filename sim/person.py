@@ -97,16 +97,23 @@ class PersonPath:
             return p0 + (p1 - p0) * ((t - t0) / (t1 - t0))
         return p
 
+    @cached_property
+    def _headings(self) -> list[tuple[float, float, float | None]]:
+        """Segments (t0, t1, walking direction [rad], None while standing)."""
+        return [
+            (t0, t1, None if np.array_equal(p0, p1) else math.atan2(p1[1] - p0[1], p1[0] - p0[0]))
+            for t0, t1, p0, p1 in self._timeline
+        ]
+
     def yaw(self, t: float) -> float:
         """Heading [rad]: the walking direction, approached at most ``turn_rate``."""
         yaw = self.initial_yaw if self.initial_yaw is not None else self._first_heading()
         clock = self.start_time
-        for t0, t1, p0, p1 in self._timeline:
+        for t0, t1, target in self._headings:
             if t0 > t:
                 break
             # turn towards this segment's heading from t0 on
-            if not np.array_equal(p0, p1):
-                target = math.atan2(p1[1] - p0[1], p1[0] - p0[0])
+            if target is not None:
                 dt = max(0.0, min(t, t1) - max(t0, clock))
                 err = _wrap(target - yaw)
                 yaw = _wrap(yaw + math.copysign(min(abs(err), self.turn_rate * dt), err))
@@ -224,11 +231,12 @@ class Pedestrian:
         self._t = float(t)
         self._tau = float(t)
         self._offset = np.zeros(2)
+        self._xy = self.path.position(self._tau)  # on the path at tau (pose() is this + offset)
         self._yaw = float(self.path.yaw(self._tau))
 
     def pose(self) -> tuple[float, float, float]:
         """(x [m], y [m], yaw [rad]) now."""
-        x, y = self.path.position(self._tau)
+        x, y = self._xy
         return float(x + self._offset[0]), float(y + self._offset[1]), self._yaw
 
     def advance(self, t: float, robot_xy: np.ndarray | None) -> tuple[float, float, float]:
@@ -240,9 +248,10 @@ class Pedestrian:
         cfg = self.config
         if not cfg.enabled or robot_xy is None:
             self._tau += dt
+            self._xy = self.path.position(self._tau)
             self._yaw = float(self.path.yaw(self._tau))
             return self.pose()
-        here = self.path.position(self._tau)
+        here = self._xy
         step = self.path.position(self._tau + 1e-3) - here
         n = float(math.hypot(step[0], step[1]))
         rel = np.asarray(robot_xy, dtype=float)[:2] - (here + self._offset)
@@ -264,6 +273,7 @@ class Pedestrian:
         if not in_way and behind and dist > cfg.slow_m and o > 0.0:
             self._offset = self._offset * max(0.0, 1.0 - cfg.sidestep_mps * dt / o)
         self._tau += rate * dt
+        self._xy = self.path.position(self._tau)
         goal = float(self.path.yaw(self._tau))
         if n <= 1e-9 and dist < cfg.face_m:  # standing, the robot near: face it
             goal = math.atan2(rel[1], rel[0])

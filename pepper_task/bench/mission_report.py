@@ -463,6 +463,13 @@ def write_plots(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    def save(fig: Any, name: str) -> str:
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        return str(path)
+
     methods = list(summary)
     paths: list[str] = []
 
@@ -496,11 +503,7 @@ def write_plots(
     ax.set_ylabel("success rate (95% Wilson CI)")
     ax.legend(fontsize=8)
     ax.set_title("Mission success per method")
-    fig.tight_layout()
-    p = out / "success_rate.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(str(p))
+    paths.append(save(fig, "success_rate.png"))
 
     # 2. time to grasp of the successful grasps
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -519,11 +522,7 @@ def write_plots(
     ax.set_xlim(-0.6, len(methods) - 0.4)
     ax.set_ylabel("time to grasp [s, simulated]")
     ax.set_title("Time to grasp (successful grasps)")
-    fig.tight_layout()
-    p = out / "time_to_grasp.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(str(p))
+    paths.append(save(fig, "time_to_grasp.png"))
 
     # 3. grasp success against the calibration error of the controller's model
     fig, ax = plt.subplots(figsize=(7, 4))
@@ -544,9 +543,5 @@ def write_plots(
     ax.set_ylim(-0.05, 1.05)
     ax.legend(fontsize=8)
     ax.set_title("Grasp success against calibration error")
-    fig.tight_layout()
-    p = out / "success_vs_calibration.png"
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
-    paths.append(str(p))
+    paths.append(save(fig, "success_vs_calibration.png"))
     return paths
