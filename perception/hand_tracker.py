@@ -18,6 +18,7 @@ figures, or "lost" with a reason -- never an exception for a bad image.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -36,7 +37,6 @@ from perception.roundel import (
     to_grey,
 )
 from perception.roundel_pose import (
-    EllipseModel,
     HandMarkerLayout,
     PoseFit,
     PoseRefinementConfig,
@@ -169,15 +169,23 @@ class HandTracker:
         n = self.config.layout.n_markers
         self._thresholds = [AdaptiveThreshold() for _ in range(n)]
         self._search_threshold = AdaptiveThreshold()
-        self._outer_model: EllipseModel | None = None  # outer circles, for self.intrinsics.K
-        self._outer_model_cam: CameraIntrinsics | None = None
+        lay = self.config.layout
+        self._points = np.vstack([lay.points_h().T, np.ones(n)])  # (4, N) homogeneous [m]
+        self._set_camera(self.intrinsics)
         self.reset()
+
+    def _set_camera(self, cam: CameraIntrinsics) -> None:
+        self.intrinsics = cam
+        self._K2 = cam.K[:2]  # (2, 3)
+        # a circle of diameter d at depth z images with a major axis of ~d f / z (exactly on the
+        # optical axis, up to ~15 % longer towards the corners of Pepper's 57 x 44 deg view)
+        self._extent_depth = self.config.layout.outer_diameter * max(cam.px, cam.py)  # [px m]
 
     def reset(self) -> None:
         """Forget the previous detections (the next frame searches the whole image)."""
         n = self.config.layout.n_markers
-        # expected image centre [px] and extent [px] of each roundel in the next frame
-        self._expect: list[tuple[np.ndarray, float, float] | None] = [None] * n
+        # per roundel: the ring's mean grey level when last seen, None if it is not tracked
+        self._dark: list[float | None] = [None] * n
         self._cMh: np.ndarray | None = None
         self._dt = np.zeros(3)  # last frame-to-frame translation t_k - t_{k-1} [m]
 
@@ -200,7 +208,7 @@ class HandTracker:
         """Process one (H, W, 3) uint8 RGB image; never raises for bad image content."""
         cam = intrinsics or self.intrinsics
         if cam != self.intrinsics:
-            self.intrinsics = cam
+            self._set_camera(cam)
             self.reset()
         grey, why = _check_image(image, cam)
         if grey is None:
@@ -232,50 +240,36 @@ class HandTracker:
         out[:3, 3] += self._dt
         return out
 
-    def _predicted_ellipses(
-        self, cMh: np.ndarray, ids: list[int]
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Predicted outer-ellipse centres (N, 2) [px], extents (N,) [px], depths (N,) [m].
-
-        The extent is twice the major semi-axis, ``4 sqrt(lambda_max(S))`` with the larger
-        eigenvalue of the 2x2 covariance ``lambda_max = (a + c) / 2 + sqrt(((a - c) / 2)^2 + b^2)``.
-        """
-        if self._outer_model is None or self._outer_model_cam is not self.intrinsics:
-            lay = self.config.layout
-            self._outer_model = EllipseModel(
-                np.asarray(lay.centres, dtype=float),
-                np.full(lay.n_markers, 0.5 * lay.outer_diameter),
-                self.intrinsics.K,
-            )
-            self._outer_model_cam = self.intrinsics
-        m, S, z, _ = self._outer_model.predict(cMh)
-        m, S, z = m[ids], S[ids], z[ids]
-        a, b, c = S[:, 0, 0], S[:, 0, 1], S[:, 1, 1]
-        lam = 0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b)  # [px^2]
-        extent = 4.0 * np.sqrt(np.maximum(lam, 0.0))  # 2 a [px]
-        return m, extent, z
+    def _predicted_centres(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Image (N, 2) [px] of the roundel centres seen from ``cMh``, their extents (N,) [px]
+        and which are in front of the camera (N,) bool."""
+        X = cMh[:3] @ self._points  # (3, N) [m]
+        z = X[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = (self._K2 @ X / z).T
+            ext = self._extent_depth / z
+        return uv, ext, (z > 0) & np.isfinite(uv).all(axis=1)
 
     def _gate(self, extent: float) -> float:
         return self.config.track_gate_extent * extent + self.config.track_gate_px
 
     def _track(self, grey: np.ndarray, pred: np.ndarray) -> dict[int, Roundel]:
         """Each roundel in a window where the predicted pose puts it, with its own threshold."""
-        n = self.config.layout.n_markers
-        m, ext, z = self._predicted_ellipses(pred, list(range(n)))
+        uv, ext, ok = self._predicted_centres(pred)
         found: dict[int, Roundel] = {}
         det = self.config.detector
-        for i, expect in enumerate(self._expect):
-            if expect is None or z[i] <= 0 or not np.all(np.isfinite(m[i])):
+        for i, dark in enumerate(self._dark):
+            if dark is None or not ok[i]:
                 continue
-            gate = self._gate(ext[i])
+            m, e = uv[i], float(ext[i])
+            gate = self._gate(e)
             tau = self._thresholds[i].value
-            r = find_roundel_near(grey, m[i], ext[i], tau, det, max_offset_px=gate)
+            r = find_roundel_near(grey, m, e, tau, det, max_offset_px=gate)
             for f in (0.7, 0.45):  # merged with a dark surrounding: segment darker
-                if r is not None or expect[2] >= tau:
+                if r is not None or dark >= tau:
                     break
-                tau_low = expect[2] + f * (tau - expect[2])
-                r = find_roundel_near(grey, m[i], ext[i], tau_low, det, max_offset_px=gate)
-            if r is not None and np.hypot(*(r.centre - m[i])) <= gate:
+                r = find_roundel_near(grey, m, e, dark + f * (tau - dark), det, max_offset_px=gate)
+            if r is not None and math.dist(r.centre, m) <= gate:
                 found[i] = r
         return _unique(found)
 
@@ -293,24 +287,24 @@ class HandTracker:
         missing = [i for i in range(n) if i not in found]
         if not missing:
             return {}
-        m, ext, z = self._predicted_ellipses(pred, missing)
+        uv, ext, ok = self._predicted_centres(pred)
         taus = [subdivision_threshold(k) for k in range(1, cfg.recovery_thresholds + 1)]
         out: dict[int, Roundel] = {}
-        for k, i in enumerate(missing):
-            if z[k] <= 0 or not np.all(np.isfinite(m[k])):
+        for i in missing:
+            if not ok[i]:
                 continue
-            gate = cfg.recovery_window_scale * self._gate(ext[k])
+            gate = cfg.recovery_window_scale * self._gate(ext[i])
             for tau in [self._thresholds[i].value, *taus]:
                 r = find_roundel_near(
                     grey,
-                    m[k],
-                    ext[k],
+                    uv[i],
+                    ext[i],
                     tau,
                     cfg.detector,
                     max_offset_px=gate,
                     window_scale=cfg.recovery_window_scale,
                 )
-                if r is not None and np.hypot(*(r.centre - m[k])) <= gate:
+                if r is not None and math.dist(r.centre, uv[i]) <= gate:
                     out[i] = r
                     break
         return _unique({**found, **out}, keep=set(found)) if out else {}
@@ -395,12 +389,13 @@ class HandTracker:
     def _plausible(self, fit: PoseFit, n_markers: int = 4, mode: str = "track") -> bool:
         cfg = self.config
         cMh = fit.cMh
-        dist = float(np.linalg.norm(cMh[:3, 3]))
+        t = cMh[:3, 3]
+        dist = math.sqrt(float(t @ t))
         res_max = cfg.max_residual_rms_px
         if mode == "search" and n_markers < cfg.layout.n_markers:
             res_max = min(res_max, cfg.max_residual_rms_search3_px)
         return bool(
-            np.all(np.isfinite(cMh))
+            math.isfinite(float(cMh.sum()))
             and fit.reprojection_error_px <= cfg.max_reprojection_error_px
             and fit.residual_rms_px <= res_max
             and cfg.distance_range[0] <= dist <= cfg.distance_range[1]
@@ -410,15 +405,15 @@ class HandTracker:
     def _find_predicted(
         self, grey: np.ndarray, cMh: np.ndarray, missing: list[int], found: dict[int, Roundel]
     ) -> dict[int, Roundel]:
-        m, ext, z = self._predicted_ellipses(cMh, missing)
+        uv, ext, ok = self._predicted_centres(cMh)
         tau = float(np.mean([self._thresholds[i].value for i in found]))
         out: dict[int, Roundel] = {}
-        for k, i in enumerate(missing):
-            if z[k] <= 0 or not np.all(np.isfinite(m[k])):
+        for i in missing:
+            if not ok[i]:
                 continue
-            gate = self._gate(ext[k])
-            r = find_roundel_near(grey, m[k], ext[k], tau, self.config.detector, gate)
-            if r is not None and np.hypot(*(r.centre - m[k])) <= gate:
+            gate = self._gate(ext[i])
+            r = find_roundel_near(grey, uv[i], ext[i], tau, self.config.detector, gate)
+            if r is not None and math.dist(r.centre, uv[i]) <= gate:
                 out[i] = r
         return _unique({**found, **out}, keep=set(found)) if out else {}
 
@@ -512,34 +507,27 @@ class HandTracker:
         cfg = self.config
         n = cfg.layout.n_markers
         # image of each roundel centre: the fitted pose's projection of the layout points
-        X = fit.cMh[:3, :3] @ cfg.layout.points_h().T + fit.cMh[:3, 3:4]  # (3, N) [m]
-        uv = (self.intrinsics.K @ X)[:2] / X[2]
-        centres = np.full((n, 2), np.nan)
-        ids = sorted(found)
-        centres[ids] = uv.T[ids]
-        missing = [i for i in range(n) if i not in found]
-        if missing:  # where the fitted pose puts the roundels not found
-            m, ext, z = self._predicted_ellipses(fit.cMh, list(range(n)))
+        uv, _, ok = self._predicted_centres(fit.cMh)
+        centres = uv.copy()
         for i in range(n):
             if i in found:
                 lowered = found[i].threshold < self._thresholds[i].value - 1.0
                 self._thresholds[i].hit(found[i])
                 if lowered:  # found only below eq. 4.1's threshold: start there next time
                     self._thresholds[i].value = found[i].threshold
-                self._expect[i] = (found[i].centre, found[i].extent_px, found[i].mean_outer)
+                self._dark[i] = found[i].mean_outer
             else:
+                centres[i] = np.nan
                 self._thresholds[i].miss()
-                last = self._expect[i]
-                dark = last[2] if last is not None else 0.0
-                ok = z[i] > 0 and np.all(np.isfinite(m[i]))
-                self._expect[i] = (m[i], float(ext[i]), dark) if ok else None
+                # looked for again next frame where the pose puts it, if it is in front
+                self._dark[i] = (self._dark[i] or 0.0) if ok[i] else None
         self._dt = np.zeros(3)
         if self._cMh is not None and mode == "track":
             dR = self._cMh[:3, :3].T @ fit.cMh[:3, :3]
             dt = fit.cMh[:3, 3] - self._cMh[:3, 3]
             max_t, max_r = cfg.max_predicted_step
-            cos_angle = 0.5 * (np.trace(dR) - 1.0)  # cosine of the rotation angle
-            if np.linalg.norm(dt) <= max_t and cos_angle >= np.cos(max_r):
+            cos_angle = 0.5 * (dR.trace() - 1.0)  # cosine of the rotation angle
+            if float(dt @ dt) <= max_t * max_t and cos_angle >= math.cos(max_r):
                 self._dt = dt
         self._cMh = fit.cMh
         return HandObservation(
@@ -581,7 +569,7 @@ def _unique(found: dict[int, Roundel], keep: set[int] | None = None) -> dict[int
     for a_i, a in enumerate(ids):
         for b in ids[a_i + 1 :]:
             ra, rb = found[a], found[b]
-            if np.hypot(*(ra.centre - rb.centre)) < 0.25 * max(ra.extent_px, rb.extent_px):
+            if math.dist(ra.centre, rb.centre) < 0.25 * max(ra.extent_px, rb.extent_px):
                 bad.update({a, b} - keep if {a, b} & keep else {a, b})
     return {i: r for i, r in found.items() if i not in bad}
 

@@ -4,9 +4,11 @@ Thesis section 4.1 and appendix A.3.1 (Krajnik et al. 2014, "A practical multiro
 localization system"). A roundel is a black ring with a white centre. Detection of one
 roundel, as WhyCon does it:
 
-1. Segment the dark pixels (``I < tau``) connected to a seed: here OpenCV's connected
-   components (4-connectivity, the flood fill of Algorithm 1) on a small region of interest
-   around the previous detection, so that tracking costs do not grow with the image size.
+1. Segment the dark pixels (``I < tau``) connected to a seed (4-connectivity, the flood fill
+   of Algorithm 1): while tracking, ``cv2.floodFill`` from the dark pixel nearest the
+   previous detection in a small region of interest around it, so that tracking costs do not
+   grow with the image size; if that segment is not a roundel, OpenCV's connected components
+   of the whole region (and of the whole image in a search).
 2. Outer-ring roundness: with the bounding box ``b_u x b_v`` and the segment area ``s``,
    ``rho = rho_exp b_u b_v / s`` must be within ``1 +- tol``, ``rho_exp = pi/4 (1 - r^2)``
    for the diameter ratio ``r = d_inner / d_outer``.
@@ -23,6 +25,7 @@ binary subdivision (128, 64, 192, 32, 96, 160, 224, 16, ...) until a roundel is 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -156,59 +159,56 @@ def _moments_from(mo: dict[str, float], ox: int, oy: int) -> EllipseMoments | No
     )
 
 
-def _filled_moments(
-    mo_a: dict[str, float], mo_b: dict[str, float], ox: int, oy: int
-) -> EllipseMoments | None:
-    """Moments of the union of two disjoint masks (ring and centre) from their own moments.
+# flood-fill marks: the ring's pixels, then the white centre's, in a mask with a 1 px border
+_RING, _CENTRE = 1, 2
+_FLOOD_FLAGS = 4 | cv2.FLOODFILL_FIXED_RANGE | cv2.FLOODFILL_MASK_ONLY  # 4-connected
 
-    Areas add, the centroid is ``c = (a_a c_a + a_b c_b) / (a_a + a_b)`` and the second
-    moments about it follow from each mask's own (``mu``) by the parallel-axis theorem:
-    ``S = (mu_a + mu_b + a_a d_a d_a^T + a_b d_b d_b^T) / (a_a + a_b)``, ``d = c_* - c``.
+
+def _flood(
+    grey: np.ndarray, mask: np.ndarray, seed: tuple[int, int], lo: int, hi: int, mark: int
+) -> tuple[int, tuple[int, int, int, int]]:
+    """Mark in ``mask`` the 4-connected pixels with ``lo <= I <= hi`` reached from ``seed``.
+
+    ``seed`` (x, y) must itself be in the range; ``mask`` is (h + 2, w + 2) uint8, its
+    non-zero pixels are barriers (OpenCV also sets its 1 px border to 1). Returns the area and
+    the bounding box (x, y, w, h).
     """
-    a0, b0 = mo_a["m00"], mo_b["m00"]
-    if a0 <= 0 or b0 <= 0:
-        return None
-    n = a0 + b0
-    cx = (mo_a["m10"] + mo_b["m10"]) / n
-    cy = (mo_a["m01"] + mo_b["m01"]) / n
-    ax, ay = mo_a["m10"] / a0 - cx, mo_a["m01"] / a0 - cy
-    bx, by = mo_b["m10"] / b0 - cx, mo_b["m01"] / b0 - cy
-    sxx = (mo_a["mu20"] + mo_b["mu20"] + a0 * ax * ax + b0 * bx * bx) / n
-    sxy = (mo_a["mu11"] + mo_b["mu11"] + a0 * ax * ay + b0 * bx * by) / n
-    syy = (mo_a["mu02"] + mo_b["mu02"] + a0 * ay * ay + b0 * by * by) / n
-    return EllipseMoments(
-        centre=np.array([cx + ox, cy + oy]),
-        cov=np.array([[sxx, sxy], [sxy, syy]]),
-        area=float(n),
-    )
+    v = int(grey[seed[1], seed[0]])
+    area, _, _, rect = cv2.floodFill(grey, mask, seed, 0, v - lo, hi - v, _FLOOD_FLAGS | mark << 8)
+    return int(area), rect
+
+
+def _dark_level(threshold: float) -> int:
+    """The integer grey level ``t`` with ``I < threshold  <=>  I <= t - 1`` (clipped to 0..256)."""
+    return min(max(math.ceil(threshold), 0), 256)
 
 
 def _examine(
-    grey: np.ndarray,
-    dark: np.ndarray,
-    labels: np.ndarray,
-    stat: np.ndarray,
-    label: int,
+    g: np.ndarray,
+    mk: np.ndarray,
+    area: int,
     ox: int,
     oy: int,
     threshold: float,
     cfg: RoundelDetectorConfig,
 ) -> Roundel | None:
-    """Ring tests 2-4 on dark segment ``label`` of a window at image offset (ox, oy).
+    """Ring tests 2-4 on a dark segment (its grey bounding box ``g``, at image offset (ox, oy)).
 
-    The white centre is the 4-connected non-dark segment at the centre of the ring's bounding
-    box, flood-filled (``cv2.floodFill``, which also gives its area and bounding box).
+    ``mk`` (h + 2, w + 2) marks the segment's pixels ``_RING``. The white centre is the
+    4-connected non-dark segment at the centre of the ring's bounding box, flood-filled into
+    ``mk`` (which also gives its area and bounding box); the filled ellipse is then the mask's
+    non-zero pixels.
     """
-    x, y, w, h, area = stat.tolist()
+    h, w = g.shape
     if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
         return None
     if abs(cfg.outer_area_ratio * w * h / area - 1.0) > cfg.roundness_tol:
         return None
-    d = dark[y : y + h, x : x + w]
-    if d[h // 2, w // 2]:  # the centre of the ring's box is dark: no white centre
+    t = _dark_level(threshold)
+    seed = (w // 2, h // 2)
+    if g[seed[1], seed[0]] < t:  # the centre of the ring's box is dark: no white centre
         return None
-    white = 1 - d  # (h, w) uint8: 1 where not dark
-    ai, _, _, (xi, yi, wi, hi) = cv2.floodFill(white, None, (w // 2, h // 2), 2, 0, 0, 4)
+    ai, (xi, yi, wi, hi) = _flood(g, mk, seed, t, 255, _CENTRE)
     if xi == 0 or yi == 0 or xi + wi >= w or yi + hi >= h:  # not enclosed by the ring
         return None
     if ai < cfg.min_inner_area_px:
@@ -217,41 +217,107 @@ def _examine(
         return None
     if abs(area / (cfg.areas_ratio * ai) - 1.0) > cfg.ratio_tol:
         return None
-    # concentricity of the bounding-box centres (WhyCon), in pixels of the window
+    # concentricity of the bounding-box centres (WhyCon), in pixels of the box
     if abs((xi + 0.5 * wi) - 0.5 * w) > cfg.centre_tol_abs_px + cfg.centre_tol_ratio * w:
         return None
     if abs((yi + 0.5 * hi) - 0.5 * h) > cfg.centre_tol_abs_px + cfg.centre_tol_ratio * h:
         return None
-    ring = (labels[y : y + h, x : x + w] == label).view(np.uint8)
-    centre = (white == 2).view(np.uint8)
-    mo_r = cv2.moments(ring, binaryImage=True)
-    mo_c = cv2.moments(centre, binaryImage=True)
-    outer = _filled_moments(mo_r, mo_c, ox + x, oy + y)
-    inner = _moments_from(mo_c, ox + x, oy + y)
+    filled = mk[1:-1, 1:-1]  # ring + centre
+    centre = (filled == _CENTRE).view(np.uint8)
+    outer = _moments_from(cv2.moments(filled, binaryImage=True), ox, oy)
+    inner = _moments_from(cv2.moments(centre, binaryImage=True), ox, oy)
     if outer is None or inner is None:
         return None
     S = outer.cov
     det = float(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0])
-    if det <= 0 or abs(4.0 * np.pi * np.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
+    if det <= 0 or abs(4.0 * np.pi * math.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
         return None
-    g = grey[y : y + h, x : x + w]
+    mean_filled = cv2.mean(g, filled)[0]
+    mean_inner = cv2.mean(g, centre)[0]
     return Roundel(
         outer=outer,
         inner=inner,
-        bbox=(ox + x, oy + y, ox + x + w, oy + y + h),
-        mean_outer=cv2.mean(g, ring)[0],
-        mean_inner=cv2.mean(g, centre)[0],
+        bbox=(ox, oy, ox + w, oy + h),
+        mean_outer=(mean_filled * outer.area - mean_inner * ai) / area,
+        mean_inner=mean_inner,
         threshold=float(threshold),
     )
 
 
-def _segment(
-    window: np.ndarray, threshold: float
-) -> tuple[np.ndarray, int, np.ndarray, np.ndarray]:
-    """Dark mask and its 4-connected segments (the flood fill of Algorithm 1)."""
+def _examine_segment(
+    grey: np.ndarray,
+    labels: np.ndarray,
+    stat: np.ndarray,
+    label: int,
+    ox: int,
+    oy: int,
+    threshold: float,
+    cfg: RoundelDetectorConfig,
+) -> Roundel | None:
+    """:func:`_examine` on segment ``label`` of a labelled window at image offset (ox, oy)."""
+    x, y, w, h, area = stat.tolist()
+    if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
+        return None
+    mk = np.zeros((h + 2, w + 2), np.uint8)
+    mk[1:-1, 1:-1] = labels[y : y + h, x : x + w] == label
+    return _examine(grey[y : y + h, x : x + w], mk, area, ox + x, oy + y, threshold, cfg)
+
+
+def _segment(window: np.ndarray, threshold: float) -> tuple[int, np.ndarray, np.ndarray]:
+    """4-connected segments of the dark pixels (the flood fill of Algorithm 1, all at once)."""
     dark = (window < threshold).view(np.uint8)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(dark, connectivity=4)
-    return dark, n, labels, stats
+    return n, labels, stats
+
+
+def _window(
+    shape: tuple[int, int], cu: float, cv: float, half: float
+) -> tuple[int, int, int, int] | None:
+    H, W = shape
+    x0, y0 = max(int(cu - half), 0), max(int(cv - half), 0)
+    x1, y1 = min(int(cu + half) + 2, W), min(int(cv + half) + 2, H)
+    if x1 - x0 < 3 or y1 - y0 < 3:
+        return None
+    return x0, y0, x1, y1
+
+
+def _seeded(
+    grey: np.ndarray,
+    box: tuple[int, int, int, int],
+    cu: float,
+    cv: float,
+    threshold: float,
+    cfg: RoundelDetectorConfig,
+    max_offset_px: float,
+) -> Roundel | None:
+    """The flood fill from the dark pixel nearest the expected centre on its image row.
+
+    WhyCon's tracking step: the segment grown from a seed at the previous detection. None if
+    that segment is not an untruncated roundel inside the window (the caller then examines
+    all the window's segments).
+    """
+    x0, y0, x1, y1 = box
+    r, c = int(cv + 0.5) - y0, int(cu + 0.5) - x0
+    if not (0 <= r < y1 - y0 and 0 <= c < x1 - x0):
+        return None
+    window = grey[y0:y1, x0:x1]
+    cols = np.flatnonzero(window[r] < threshold)
+    if not len(cols):
+        return None
+    seed = (int(cols[np.abs(cols - c).argmin()]), r)
+    t = _dark_level(threshold)
+    mk = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
+    area, (sx, sy, sw, sh) = _flood(window, mk, seed, 0, t - 1, _RING)
+    H, W = grey.shape
+    if sx == 0 or sy == 0 or sx + sw >= x1 - x0 or sy + sh >= y1 - y0:  # window edge
+        return None
+    if x0 + sx <= 0 or y0 + sy <= 0 or x0 + sx + sw >= W or y0 + sy + sh >= H:  # truncated
+        return None
+    if math.hypot(x0 + sx + 0.5 * sw - cu, y0 + sy + 0.5 * sh - cv) > max_offset_px:
+        return None
+    g = window[sy : sy + sh, sx : sx + sw]
+    mk_box = mk[sy : sy + sh + 2, sx : sx + sw + 2]
+    return _examine(g, mk_box, area, x0 + sx, y0 + sy, threshold, cfg)
 
 
 def find_roundel_near(
@@ -265,27 +331,34 @@ def find_roundel_near(
 ) -> Roundel | None:
     """Track one roundel in a window around its expected centre (previous or predicted).
 
-    The window is ``window_scale (extent (1 + 2 roi_margin) + 2 roi_pad)`` pixels wide; dark
-    segments are examined nearest first, and only those whose bounding-box centre is within
-    ``max_offset_px`` of the expected centre (so that a neighbouring roundel is not taken for
-    this one). A roundel touching the image border is rejected (truncated), one touching the
-    window border is looked for again in a window twice as large.
+    The window is ``window_scale (extent (1 + 2 roi_margin) + 2 roi_pad)`` pixels wide. First
+    the segment flood-filled from the dark pixel nearest the expected centre (WhyCon); if that
+    is not a roundel, every dark segment of the window is examined, nearest first, and only
+    those whose bounding-box centre is within ``max_offset_px`` of the expected centre (so
+    that a neighbouring roundel is not taken for this one). A roundel touching the image
+    border is rejected (truncated), one touching the window border is looked for again in a
+    window twice as large.
     """
     cfg = cfg or RoundelDetectorConfig()
     H, W = grey.shape
     cu, cv = float(centre_px[0]), float(centre_px[1])
-    if not (np.isfinite(cu) and np.isfinite(cv) and np.isfinite(extent_px)):
+    if not (math.isfinite(cu) and math.isfinite(cv) and math.isfinite(extent_px)):
         return None
     half = window_scale * (
         0.5 * max(extent_px, 4.0) * (1.0 + 2.0 * cfg.roi_margin) + cfg.roi_pad_px
     )
+    box = _window(grey.shape, cu, cv, half)
+    if box is None:
+        return None
+    r = _seeded(grey, box, cu, cv, threshold, cfg, max_offset_px)
+    if r is not None:
+        return r
     for _ in range(2):
-        x0, y0 = max(int(cu - half), 0), max(int(cv - half), 0)
-        x1, y1 = min(int(cu + half) + 2, W), min(int(cv + half) + 2, H)
-        if x1 - x0 < 3 or y1 - y0 < 3:
+        if box is None:
             return None
+        x0, y0, x1, y1 = box
         window = grey[y0:y1, x0:x1]
-        dark, n, labels, stats = _segment(window, threshold)
+        n, labels, stats = _segment(window, threshold)
         if n <= 1:
             return None
         st = stats[1:]
@@ -307,12 +380,13 @@ def find_roundel_near(
             if sx == 0 or sy == 0 or sx + sw >= ww or sy + sh >= wh:  # at the window's edge
                 grow = True
                 continue
-            r = _examine(window, dark, labels, s, j + 1, x0, y0, threshold, cfg)
+            r = _examine_segment(window, labels, s, j + 1, x0, y0, threshold, cfg)
             if r is not None:
                 return r
         if not grow:
             return None
         half *= 2.0
+        box = _window(grey.shape, cu, cv, half)
     return None
 
 
@@ -321,7 +395,7 @@ def detect_roundels(
 ) -> list[Roundel]:
     """Every roundel in the whole image at one threshold (the search after a loss)."""
     cfg = cfg or RoundelDetectorConfig()
-    dark, n, labels, stats = _segment(grey, threshold)
+    n, labels, stats = _segment(grey, threshold)
     if n <= 1:
         return []
     st = stats[1:].astype(float)
@@ -342,7 +416,7 @@ def detect_roundels(
     idx = idx[np.argsort(-a[idx])][: cfg.max_candidates]
     out = []
     for j in idx:
-        r = _examine(grey, dark, labels, stats[j + 1], int(j) + 1, 0, 0, threshold, cfg)
+        r = _examine_segment(grey, labels, stats[j + 1], int(j) + 1, 0, 0, threshold, cfg)
         if r is not None:
             out.append(r)
     return out

@@ -27,7 +27,9 @@ A circle of radius ``rho`` centred at ``(x_i, y_i)`` in the plate has the dual c
 
 from __future__ import annotations
 
+import functools
 import itertools
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -414,98 +416,56 @@ def predict_ellipses(
     return m, S, p[..., 2]
 
 
-# E_k = [e_k x e_1, e_k x e_2, 0] (3, 3, 3): dG / dw_k = K R E_k (see EllipseModel)
-_E_ROT = np.array(
-    [
-        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.0, 0.0]],  # e_x x e_1 = 0, e_x x e_2 = e_z
-        [[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [-1.0, 0.0, 0.0]],  # e_y x e_1 = -e_z, e_y x e_2 = 0
-        [[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 0.0]],  # e_z x e_1 = e_y, e_z x e_2 = -e_x
-    ]
-)
+# (i, j) entries of the pixel dual conic Q* that give (m_x, m_y, A_00, A_01, A_11) and q_33
+_QI = np.array([0, 1, 0, 0, 1, 2])
+_QJ = np.array([2, 2, 0, 1, 1, 2])
+# S_ab = (m_a m_b - A_ab) / 4 for (ab) = (00, 01, 11)
+_PA = np.array([0, 0, 1])
+_PB = np.array([0, 1, 1])
 
 
 class EllipseModel:
-    """Predicted outer/inner ellipses of fixed plate circles, and their pose derivatives.
+    """Predicted ellipses of fixed plate circles seen from one pose or a batch of poses.
 
-    The circles are fixed (centres ``c_n`` (N, 2) [m] in the plate, radii ``rho_n`` [m]), so
-    their dual conics ``C*_n = c^ c^T - rho_n^2 diag(1, 1, 0)`` (``c^ = (x, y, 1)``) are
-    precomputed; a pose gives the homography ``G = K [r_1 r_2 t]`` and ``Q*_n = G C*_n G^T``.
+    A circle of the plate (centre ``c_n = (x, y, 0, 1)`` in homogeneous plate coordinates,
+    radius ``rho_n``) has the dual conic ``C*_n = c_n c_n^T - rho_n^2 diag(1, 1, 0, 0)``; a pose
+    gives ``G = K [r_1 r_2 r_3 t]`` (3, 4) and the pixel dual conic
 
-    The pose is perturbed as ``t <- t + delta_t``, ``R <- R exp([delta_w]_x)`` (the update of
-    :func:`refine_pose`), so ``dG = K [dr_1 dr_2 dt]`` with ``dt / dt_k = e_k`` and
-    ``dr_j / dw_k = R (e_k x e_j)``, and
+    .. math:: Q^*_n = G C^*_n G^T = p_n p_n^T - \\rho_n^2 W, \\qquad
+              p_n = G c_n, \\quad W = g_1 g_1^T + g_2 g_2^T
 
-    .. math:: dQ^* = B + B^T, \\quad B = dG \\, C^* G^T, \\qquad
-              dm = (dQ^*_{1:2,3} - m \\, dq_{33}) / q_{33}, \\quad
-              4 \\, dS = dm \\, m^T + m \\, dm^T
-              - (dQ^*_{1:2,1:2} - Q^*_{1:2,1:2} dq_{33} / q_{33}) / q_{33}
-
-    (from ``m = Q*_{1:2,3} / q_33`` and ``4 S = m m^T - Q*_{1:2,1:2} / q_33``).
+    (``g_j`` the columns of ``G``). Each ellipse is described by its five *features*
+    ``f = (m_x, m_y, S_00, S_01, S_11)``: with ``(m, A) = (Q*_{1:2,3}, Q*_{1:2,1:2}) / Q*_33``,
+    ``S_ab = (m_a m_b - A_ab) / 4`` (the module equations). Arrays are feature-major:
+    ``f`` is (..., 5, N).
     """
 
     def __init__(self, circles_h: np.ndarray, radii: np.ndarray, K: np.ndarray) -> None:
         c = np.asarray(circles_h, dtype=float)
-        rho2 = np.asarray(radii, dtype=float) ** 2
         self.K = np.asarray(K, dtype=float)
-        self.ch = np.column_stack([c, np.ones(len(c))])  # (N, 3) homogeneous plate points
-        self.Cs = self.ch[:, :, None] * self.ch[:, None, :]  # (N, 3, 3) dual conics C*
-        self.Cs[:, 0, 0] -= rho2
-        self.Cs[:, 1, 1] -= rho2
-        # dG / dt_k = K e_k in the third column (constant)
-        self.dG_t = np.zeros((3, 3, 3))
-        self.dG_t[:, :, 2] = self.K.T
+        self.n = len(c)
+        self.rho2 = np.asarray(radii, dtype=float) ** 2  # (N,)
+        self.chT = np.zeros((4, self.n))  # (4, N) homogeneous plate points (x, y, 0, 1)
+        self.chT[:2] = c.T
+        self.chT[3] = 1.0
 
-    def predict(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple]:
-        """Centres (N, 2) [px], covariances (N, 2, 2) [px^2], depths (N,) [m], and a cache.
+    def features(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Features (..., 5, N) [px, px^2] and depths (..., N) [m] for poses ``cMh`` (..., 4, 4)."""
+        G = self.K @ cMh[..., :3, :]  # (..., 3, 4) plate-to-pixel map
+        p = G @ self.chT  # (..., 3, N) images of the circle centres (homogeneous)
+        g = G[..., :2]
+        W = g @ g.swapaxes(-1, -2)  # (..., 3, 3)
+        Q = p[..., _QI, :] * p[..., _QJ, :] - W[..., _QI, _QJ, None] * self.rho2  # (..., 6, N)
+        u = Q[..., :5, :] / Q[..., 5:, :]  # m_x, m_y, A_00, A_01, A_11
+        f = u.copy()
+        f[..., 2:, :] = 0.25 * (u[..., _PA, :] * u[..., _PB, :] - u[..., 2:, :])
+        return f, cMh[..., 2, :] @ self.chT  # depth of the circle centres [m]
 
-        The cache (intermediate products) is what :meth:`jacobian` needs at the same pose.
-        """
-        Mr = cMh[:3, [0, 1, 3]]  # [r_1 r_2 t]
-        G = self.K @ Mr  # (3, 3) plate-to-pixel homography
-        GC = G @ self.Cs  # (N, 3, 3)
-        Q = GC @ G.T  # (N, 3, 3) pixel dual conics
-        z = self.ch @ Mr[2]  # (N,) depth of the circle centres [m]
-        q33 = Q[:, 2, 2]
-        m = Q[:, :2, 2] / q33[:, None]
-        A = Q[:, :2, :2] / q33[:, None, None]
-        S = 0.25 * (m[:, :, None] * m[:, None, :] - A)
-        return m, S, z, (cMh, GC, m, A, q33)
-
-    def jacobian(self, cache: tuple) -> tuple[np.ndarray, np.ndarray]:
-        """``dm`` (N, 6, 2) [px / (m, rad)] and ``dS`` (N, 6, 2, 2) [px^2 / (m, rad)].
-
-        Parameters ordered ``(t_x, t_y, t_z, w_x, w_y, w_z)``; ``cache`` from :meth:`predict`.
-        """
-        cMh, GC, m, A, q33 = cache
-        dG = np.concatenate([self.dG_t, (self.K @ cMh[:3, :3]) @ _E_ROT])  # (6, 3, 3)
-        B = dG @ GC.transpose(0, 2, 1)[:, None]  # (N, 6, 3, 3): dG C* G^T
-        dQ = B + B.transpose(0, 1, 3, 2)
-        dq33 = dQ[:, :, 2, 2]  # (N, 6)
-        inv_q = (1.0 / q33)[:, None, None]
-        dm = (dQ[:, :, :2, 2] - m[:, None, :] * dq33[:, :, None]) * inv_q  # (N, 6, 2)
-        dA = (dQ[:, :, :2, :2] - A[:, None] * dq33[:, :, None, None]) * inv_q[..., None]
-        mdm = m[:, None, :, None] * dm[:, :, None, :]  # (N, 6, 2, 2): m dm^T
-        dS = 0.25 * (mdm + mdm.transpose(0, 1, 3, 2) - dA)
-        return dm, dS
-
-
-def predict_ellipses_jacobian(
-    cMh: np.ndarray,
-    circles_h: np.ndarray,
-    radii: np.ndarray,
-    K: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`predict_ellipses` for one pose with the derivatives of :class:`EllipseModel`.
-
-    ``cMh`` (4, 4); ``circles_h`` (N, 2) [m]; ``radii`` (N,) [m]. Returns ``m`` (N, 2) [px],
-    ``S`` (N, 2, 2) [px^2], depths ``z`` (N,) [m], ``dm`` (N, 2, 6) [px / (m, rad)] and ``dS``
-    (N, 2, 2, 6) [px^2 / (m, rad)], parameters ordered ``(t_x, t_y, t_z, w_x, w_y, w_z)``
-    (``t <- t + delta_t``, ``R <- R exp([delta_w]_x)``).
-    """
-    model = EllipseModel(circles_h, radii, K)
-    m, S, z, cache = model.predict(np.asarray(cMh, dtype=float))
-    dm, dS = model.jacobian(cache)
-    return m, S, z, dm.transpose(0, 2, 1), dS.transpose(0, 2, 3, 1)
+    def predict(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Centres (..., N, 2) [px], covariances (..., N, 2, 2) [px^2], depths (..., N) [m]."""
+        f, z = self.features(cMh)
+        fT = f.swapaxes(-1, -2)  # (..., N, 5)
+        return fT[..., :2], fT[..., [2, 3, 3, 4]].reshape(*fT.shape[:-1], 2, 2), z
 
 
 def _apply_step(cMh: np.ndarray, delta: np.ndarray) -> np.ndarray:
@@ -516,15 +476,44 @@ def _apply_step(cMh: np.ndarray, delta: np.ndarray) -> np.ndarray:
     return out
 
 
-_SHAPE = [0, 1, 3]  # entries (S_00, S_01, S_11) of a flattened 2x2 covariance
-_SHAPE_SCALE = np.array([1.0, np.sqrt(2.0), 1.0])  # so that the residual norm is |dS|_F
+_SHAPE_SCALE = np.array([1.0, np.sqrt(2.0), 1.0])  # so that the shape residual norm is |dS|_F
+# forward-difference step of the fit's Jacobian [m, rad]: truncation ~h |f''| / |f'| ~ h / z
+# ~ 3e-7 relative, rounding ~eps |f| / (h |f'|) ~ 1e-9 relative
+_FD_STEP = 1e-7
+_FD_T = _FD_STEP * np.eye(3)
+_FD_ROT = np.array([exp_rot(_FD_STEP * e) for e in np.eye(3)])  # (3, 3, 3) exp(h [e_k]x)
+
+
+@functools.lru_cache(maxsize=64)
+def _stacked_model(
+    ids: tuple[int, ...], layout: HandMarkerLayout, K: tuple[float, ...], cfg: PoseRefinementConfig
+) -> tuple[EllipseModel, np.ndarray]:
+    """The outer-then-inner ellipse model of markers ``ids`` and its feature weights (5, 2N).
+
+    The shape weights are still to be divided by each measured ellipse's mean semi-axis.
+    """
+    n = len(ids)
+    centres = np.asarray(layout.centres, dtype=float)[list(ids)]
+    radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
+    model = EllipseModel(np.vstack([centres, centres]), radii, np.reshape(K, (3, 3)))
+    w = np.empty((5, 2 * n))
+    w[:2] = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
+    w[2:] = 2.0 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n) * _SHAPE_SCALE[:, None]
+    return model, w
 
 
 class _FitProblem:
     """Stacked measurements and the weighted residuals (with their Jacobian) of the fit.
 
-    Residuals: ``w_c (m - m_meas)`` (2N, 2) then ``w_s (S_00, sqrt2 S_01, S_11) - ...``
-    (2N, 3), outer ellipses first, flattened.
+    Residuals: the weighted feature differences of :class:`EllipseModel` (5, 2N), flattened
+    (10 N,): ``w_c (m - m_meas)`` and ``w_s 2 / a (S_00, sqrt2 S_01, S_11) - ...`` [px] (``a``
+    the measured mean semi-axis) of the outer ellipses, then of the inner ones, per feature.
+
+    The Jacobian w.r.t. the pose update of :func:`_apply_step` is taken by forward
+    differences in the same vectorised evaluation as the residuals: the features at the pose
+    and at its six perturbations ``t + h e_k``, ``R exp(h [e_k]x)`` (``h = 1e-7``), which
+    costs about half of the analytic derivatives of the conics and agrees with central
+    differences to ~1e-7 relative (tests/perception/test_roundel_jacobian.py).
     """
 
     def __init__(
@@ -534,42 +523,49 @@ class _FitProblem:
         K: np.ndarray,
         cfg: PoseRefinementConfig,
     ) -> None:
-        ids = [m.marker_id for m in measurements]
+        ids = tuple(m.marker_id for m in measurements)
         n = len(ids)
-        centres = np.asarray(layout.centres, dtype=float)[ids]
         self.n = n
-        self.K = np.asarray(K, dtype=float)
-        self.circles = np.vstack([centres, centres])  # outer then inner (2N, 2)
-        self.radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
-        self.model = EllipseModel(self.circles, self.radii, self.K)
+        K_key = tuple(np.asarray(K, dtype=float).ravel().tolist())
+        self.model, w_base = _stacked_model(ids, layout, K_key, cfg)
+        self.K = self.model.K
         ells = [m.outer for m in measurements] + [m.inner for m in measurements]
-        self.m_meas = np.array([e.centre for e in ells])  # (2N, 2)
-        S_meas = np.array([e.cov for e in ells]).reshape(2 * n, 4)  # (2N, 4)
-        a = np.sqrt(2.0 * (S_meas[:, 0] + S_meas[:, 3]))  # mean semi-axis [px]
-        wc = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
-        ws = np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n)
-        self.wc = wc[:, None]  # (2N, 1)
-        self.ws3 = (ws * 2.0 / np.maximum(a, 0.5))[:, None] * _SHAPE_SCALE  # (2N, 3)
-        self.s_meas = S_meas[:, _SHAPE] * self.ws3  # (2N, 3) weighted
+        f_meas = np.empty((5, 2 * n))
+        f_meas[:2] = np.array([e.centre for e in ells]).T
+        f_meas[2:] = np.array([e.cov for e in ells]).reshape(2 * n, 4)[:, [0, 1, 3]].T
+        a = np.sqrt(2.0 * (f_meas[2] + f_meas[4]))  # mean semi-axis [px]
+        self.w = w_base.copy()
+        self.w[2:] /= np.maximum(a, 0.5)
+        self.f_meas = f_meas
+        self._poses = np.empty((7, 4, 4))  # the pose and its six perturbations
 
-    def residuals(self, cMh: np.ndarray) -> tuple[np.ndarray, tuple | None]:
-        """Weighted residuals (10 N,) [px] at one pose, and the cache for :meth:`jacobian`.
+    def evaluate(
+        self, cMh: np.ndarray, jacobian: bool = True
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Weighted residuals (10 N,) [px] at ``cMh`` and their Jacobian (10 N, 6).
 
-        A pose putting a marker behind the camera is invalid: residuals 1e6, cache None.
+        A pose putting a marker behind the camera is invalid: residuals 1e6, Jacobian None.
         """
-        m, S, z, cache = self.model.predict(cMh)
-        if z.min() <= 1e-3:
+        P = self._poses if jacobian else self._poses[:1]
+        P[:] = cMh
+        if jacobian:
+            P[1:4, :3, 3] += _FD_T
+            P[4:7, :3, :3] = cMh[:3, :3] @ _FD_ROT
+        f, z = self.model.features(P)
+        if not z.min() > 1e-3:
             return np.full(10 * self.n, 1e6), None
-        rc = (m - self.m_meas) * self.wc  # (2N, 2)
-        rs = S.reshape(-1, 4)[:, _SHAPE] * self.ws3 - self.s_meas  # (2N, 3)
-        return np.concatenate([rc.ravel(), rs.ravel()]), cache
+        rw = (f - self.f_meas) * self.w  # (P, 5, 2N)
+        r = rw[0].ravel()
+        if not jacobian:
+            return r, None
+        return r, ((rw[1:] - rw[0]) * (1.0 / _FD_STEP)).reshape(6, -1).T
 
-    def jacobian(self, cache: tuple) -> np.ndarray:
-        """(10 N, 6) Jacobian of :meth:`residuals` w.r.t. ``(delta_t, delta_w)``."""
-        dm, dS = self.model.jacobian(cache)  # (2N, 6, 2), (2N, 6, 2, 2)
-        Jc = (dm * self.wc[:, :, None]).transpose(0, 2, 1).reshape(-1, 6)
-        Js = dS.reshape(len(dS), 6, 4)[:, :, _SHAPE] * self.ws3[:, None, :]
-        return np.concatenate([Jc, Js.transpose(0, 2, 1).reshape(-1, 6)])
+    def centre_residuals(self, r: np.ndarray, cMh: np.ndarray) -> np.ndarray:
+        """(N, 2) predicted - measured outer-ellipse centres [px] (residuals ``r`` at ``cMh``)."""
+        n = self.n
+        if self.w[0, 0] > 0:
+            return (r.reshape(5, 2 * n)[:2, :n] / self.w[:2, :n]).T
+        return (self.model.features(cMh)[0][:2, :n] - self.f_meas[:2, :n]).T
 
 
 def refine_pose(
@@ -585,21 +581,21 @@ def refine_pose(
               + w_s^2 \\| 2 (S_{ik}(cMh) - \\hat S_{ik}) / a_{ik} \\|^2
 
     over markers ``i`` and their outer/inner boundary ``k``; ``m, S`` from
-    :func:`predict_ellipses`, the analytic Jacobian of
-    :func:`predict_ellipses_jacobian`, the step solving
-    ``(J^T J + lambda diag(J^T J)) delta = -J^T r``.
+    :class:`EllipseModel`, the step solving ``(J^T J + lambda diag(J^T J)) delta = -J^T r``.
+    A step shorter than ``cfg.converged_step`` ends the fit without a new evaluation: the
+    residuals reported are the linear model's ``r + J delta`` (their second-order error is
+    ~``|delta|^2 f / z^2``, below 1e-3 px for the default).
     """
     cfg = cfg or PoseRefinementConfig()
     prob = _FitProblem(measurements, layout, intrinsics.K, cfg)
-    cMh = np.asarray(cMh0, dtype=float).copy()
+    cMh = np.array(cMh0, dtype=float)
     lam = cfg.lm_lambda0
-    r, cache = prob.residuals(cMh)
+    r, J = prob.evaluate(cMh)
     cost = float(r @ r)
     it = 0
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007 (reported below)
-        if cache is None:  # the start puts a marker behind the camera
+        if J is None:  # the start puts a marker behind the camera
             break
-        J = prob.jacobian(cache)
         g = J.T @ r
         H = J.T @ J
         dH = H.diagonal() + 1e-12  # (6,) the LM scaling diag(J^T J)
@@ -607,34 +603,34 @@ def refine_pose(
         for _ in range(6):
             A = H.copy()
             A.flat[::7] += lam * dH
-            try:
-                delta = -np.linalg.solve(A, g)
-            except np.linalg.LinAlgError:
+            ok, x = cv2.solve(A, g[:, None], flags=cv2.DECOMP_CHOLESKY)
+            if not ok:
                 lam *= 10.0
                 continue
-            step = float(np.sqrt(delta @ delta))
-            if step < cfg.step_tol:
+            delta = -x[:, 0]
+            step = math.sqrt(float(delta @ delta))
+            if not step >= cfg.step_tol:  # converged (or not finite)
                 break
             cand = _apply_step(cMh, delta)
-            r_new, cache_new = prob.residuals(cand)
+            if step < cfg.converged_step:  # the last step: its residuals by the linear model
+                cMh, r = cand, r + J @ delta
+                break
+            r_new, J_new = prob.evaluate(cand)
             c_new = float(r_new @ r_new)
             if c_new <= cost:
-                done = cost - c_new <= 1e-6 * cost + 1e-14 or step < cfg.converged_step
-                cMh, r, cache, cost = cand, r_new, cache_new, c_new
+                done = cost - c_new <= 1e-6 * cost + 1e-14
+                cMh, r, J, cost = cand, r_new, J_new, c_new
                 lam = max(lam * 0.3, 1e-9)
                 break
             lam *= 10.0
         if done:
             break
+    cres = prob.centre_residuals(r, cMh)
     n = prob.n
-    cres = (r[: 2 * n].reshape(n, 2)) / cfg.w_outer_centre if cfg.w_outer_centre > 0 else None
-    if cres is None:
-        m, _, _ = predict_ellipses(cMh, prob.circles[:n], prob.radii[:n], prob.K)
-        cres = m - prob.m_meas[:n]
     return PoseFit(
         cMh=cMh,
-        reprojection_error_px=float(np.sqrt(np.mean(np.sum(cres**2, axis=1)))),
-        residual_rms_px=float(np.sqrt(np.mean(r**2))),
+        reprojection_error_px=math.sqrt(float(cres.ravel() @ cres.ravel()) / n),
+        residual_rms_px=math.sqrt(float(r @ r) / len(r)),
         iterations=it,
         centre_residuals_px=cres,
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from synthetic_roundels import RenderOptions, look_at_plate, render_plate
 
+import perception.roundel as roundel_module
 from perception.camera import CameraIntrinsics
 from perception.roundel import (
     AdaptiveThreshold,
@@ -80,3 +81,46 @@ def test_rejects_non_roundels() -> None:
     yy, xx = np.mgrid[:240, :320]
     grey[(xx - 200) ** 2 + (yy - 120) ** 2 < 100] = 20  # a filled disc (no white centre)
     assert detect_roundels(grey, 128.0, RoundelDetectorConfig()) == []
+
+
+def _drawn_roundel(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A 60x70 grey image with one elliptic roundel: (image, ring mask, centre mask)."""
+    yy, xx = np.mgrid[0:60, 0:70]
+    cx, cy = rng.uniform(30, 38), rng.uniform(26, 32)
+    q = ((xx - cx) / rng.uniform(11, 14)) ** 2 + ((yy - cy) / rng.uniform(9, 13)) ** 2
+    ring, centre = (q <= 1.0) & (q > 0.18), q <= 0.18
+    img = rng.normal(150, 4, q.shape)
+    img[ring] = rng.normal(30, 4, ring.sum())
+    img[centre] = rng.normal(220, 4, centre.sum())
+    return np.clip(img, 0, 255).astype(np.uint8), ring, centre
+
+
+def test_seeded_flood_fill_measures_the_ring_and_its_centre() -> None:
+    """Tracking (flood fill from the dark pixel nearest the expected centre) gives the moments
+    of ring + centre, of the centre, and the two mean intensities of eq. 4.1, exactly; with a
+    dark speck where the roundel is expected the seeded segment is no roundel, and the
+    examination of all the window's segments finds it."""
+    rng = np.random.default_rng(4)
+    cfg = RoundelDetectorConfig()
+    for speck in (False, True):
+        img, ring, centre = _drawn_roundel(rng)
+        ys, xs = np.nonzero(ring | centre)
+        expect = np.array([xs.mean() + 1.5, ys.mean() - 1.0])
+        if speck:
+            u, v = int(expect[0] + 0.5), int(expect[1] + 0.5)
+            img[v, u] = 0
+            centre[v, u] = False
+            box = roundel_module._window(img.shape, *expect, 20.0)
+            assert box is not None
+            assert roundel_module._seeded(img, box, *expect, 125.0, cfg, 10.0) is None
+        r = find_roundel_near(img, expect, 26.0, 125.0, cfg, max_offset_px=10.0)
+        assert r is not None
+        filled = ring | centre
+        ys, xs = np.nonzero(filled)
+        np.testing.assert_allclose(r.outer.centre, [xs.mean(), ys.mean()], atol=1e-9)
+        np.testing.assert_allclose(r.outer.cov, np.cov(xs, ys, bias=True), atol=1e-9)
+        assert r.outer.area == filled.sum() and r.inner.area == centre.sum()
+        yc, xc = np.nonzero(centre)
+        np.testing.assert_allclose(r.inner.centre, [xc.mean(), yc.mean()], atol=1e-9)
+        assert abs(r.mean_outer - img[ring].mean()) < 1e-9
+        assert abs(r.mean_inner - img[centre].mean()) < 1e-9
