@@ -245,10 +245,8 @@ class HandTracker:
         and which are in front of the camera (N,) bool."""
         X = cMh[:3] @ self._points  # (3, N) [m]
         z = X[2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = (self._K2 @ X / z).T
-            ext = self._extent_depth / z
-        return uv, ext, (z > 0) & np.isfinite(uv).all(axis=1)
+        zc = np.maximum(z, 1e-9)  # behind the camera: finite nonsense, flagged (NaN: NaN)
+        return (self._K2 @ X / zc).T, self._extent_depth / zc, z > 0
 
     def _gate(self, extent: float) -> float:
         return self.config.track_gate_extent * extent + self.config.track_gate_px
@@ -261,7 +259,7 @@ class HandTracker:
         for i, dark in enumerate(self._dark):
             if dark is None or not ok[i]:
                 continue
-            m, e = uv[i], float(ext[i])
+            m, e = uv[i].tolist(), float(ext[i])
             gate = self._gate(e)
             tau = self._thresholds[i].value
             r = find_roundel_near(grey, m, e, tau, det, max_offset_px=gate)
@@ -269,7 +267,7 @@ class HandTracker:
                 if r is not None or dark >= tau:
                     break
                 r = find_roundel_near(grey, m, e, dark + f * (tau - dark), det, max_offset_px=gate)
-            if r is not None and math.dist(r.centre, m) <= gate:
+            if r is not None and math.dist(r.centre.tolist(), m) <= gate:
                 found[i] = r
         return _unique(found)
 
@@ -337,9 +335,11 @@ class HandTracker:
                 found = {**found, **extra}
                 meas = self._measurements(found)
                 fit = refine_pose(fit.cMh, meas, cfg.layout, self.intrinsics, cfg.refinement)
-        if not self._plausible(fit, len(found), mode) and mode == "track":
+        plausible = self._plausible(fit, len(found), mode)
+        if not plausible and mode == "track":
             fit, found = self._leave_one_out(found, fit, cMh0)
-        if not self._plausible(fit, len(found), mode):
+            plausible = self._plausible(fit, len(found), mode)
+        if not plausible:
             return self._lost(
                 f"pose fit rejected (reprojection error {fit.reprojection_error_px:.2f} px, "
                 f"residual {fit.residual_rms_px:.2f} px, distance "
@@ -377,7 +377,7 @@ class HandTracker:
         best: PoseFit | None = None
         for M0 in starts:
             fit = refine_pose(M0, meas, cfg.layout, self.intrinsics, cfg.refinement)
-            if not np.all(np.isfinite(fit.cMh)):
+            if not math.isfinite(float(fit.cMh.sum())):
                 continue
             if best is None or (self._plausible(fit), -fit.residual_rms_px) > (
                 self._plausible(best),
@@ -566,10 +566,11 @@ def _unique(found: dict[int, Roundel], keep: set[int] | None = None) -> dict[int
     keep = keep or set()
     ids = sorted(found)
     bad: set[int] = set()
+    c = {i: found[i].centre.tolist() for i in ids}
     for a_i, a in enumerate(ids):
         for b in ids[a_i + 1 :]:
             ra, rb = found[a], found[b]
-            if math.dist(ra.centre, rb.centre) < 0.25 * max(ra.extent_px, rb.extent_px):
+            if math.dist(c[a], c[b]) < 0.25 * max(ra.extent_px, rb.extent_px):
                 bad.update({a, b} - keep if {a, b} & keep else {a, b})
     return {i: r for i, r in found.items() if i not in bad}
 

@@ -153,9 +153,11 @@ def _moments_from(mo: dict[str, float], ox: int, oy: int) -> EllipseMoments | No
     a = mo["m00"]
     if a <= 0:
         return None
-    S = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / a
+    sxy = mo["mu11"] / a
     return EllipseMoments(
-        centre=np.array([mo["m10"] / a + ox, mo["m01"] / a + oy]), cov=S, area=float(a)
+        centre=np.array([mo["m10"] / a + ox, mo["m01"] / a + oy]),
+        cov=np.array([[mo["mu20"] / a, sxy], [sxy, mo["mu02"] / a]]),
+        area=float(a),
     )
 
 
@@ -301,11 +303,17 @@ def _seeded(
     if not (0 <= r < y1 - y0 and 0 <= c < x1 - x0):
         return None
     window = grey[y0:y1, x0:x1]
-    cols = np.flatnonzero(window[r] < threshold)
-    if not len(cols):
-        return None
-    seed = (int(cols[np.abs(cols - c).argmin()]), r)
     t = _dark_level(threshold)
+    row = window[r].tolist()
+    for k in range(max(c + 1, len(row) - c)):  # the nearest dark pixel, left one first
+        if c - k >= 0 and row[c - k] < t:
+            seed = (c - k, r)
+            break
+        if c + k < len(row) and row[c + k] < t:
+            seed = (c + k, r)
+            break
+    else:
+        return None
     mk = np.zeros((y1 - y0 + 2, x1 - x0 + 2), np.uint8)
     area, (sx, sy, sw, sh) = _flood(window, mk, seed, 0, t - 1, _RING)
     H, W = grey.shape
