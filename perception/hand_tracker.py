@@ -267,7 +267,7 @@ class HandTracker:
                 if r is not None or dark >= tau:
                     break
                 r = find_roundel_near(grey, m, e, dark + f * (tau - dark), det, max_offset_px=gate)
-            if r is not None and math.dist(r.centre.tolist(), m) <= gate:
+            if r is not None and math.dist(r.xy, m) <= gate:
                 found[i] = r
         return _unique(found)
 
@@ -302,7 +302,7 @@ class HandTracker:
                     max_offset_px=gate,
                     window_scale=cfg.recovery_window_scale,
                 )
-                if r is not None and math.dist(r.centre, uv[i]) <= gate:
+                if r is not None and math.dist(r.xy, uv[i].tolist()) <= gate:
                     out[i] = r
                     break
         return _unique({**found, **out}, keep=set(found)) if out else {}
@@ -413,7 +413,7 @@ class HandTracker:
                 continue
             gate = self._gate(ext[i])
             r = find_roundel_near(grey, uv[i], ext[i], tau, self.config.detector, gate)
-            if r is not None and math.dist(r.centre, uv[i]) <= gate:
+            if r is not None and math.dist(r.xy, uv[i].tolist()) <= gate:
                 out[i] = r
         return _unique({**found, **out}, keep=set(found)) if out else {}
 
@@ -566,11 +566,10 @@ def _unique(found: dict[int, Roundel], keep: set[int] | None = None) -> dict[int
     keep = keep or set()
     ids = sorted(found)
     bad: set[int] = set()
-    c = {i: found[i].centre.tolist() for i in ids}
     for a_i, a in enumerate(ids):
         for b in ids[a_i + 1 :]:
             ra, rb = found[a], found[b]
-            if math.dist(c[a], c[b]) < 0.25 * max(ra.extent_px, rb.extent_px):
+            if math.dist(ra.xy, rb.xy) < 0.25 * max(ra.extent_px, rb.extent_px):
                 bad.update({a, b} - keep if {a, b} & keep else {a, b})
     return {i: r for i, r in found.items() if i not in bad}
 

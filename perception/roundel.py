@@ -100,6 +100,11 @@ class Roundel:
         return self.outer.centre
 
     @property
+    def xy(self) -> tuple[float, float]:
+        """The centroid of the filled outer ellipse as two floats [px]."""
+        return self.outer.features[:2]  # type: ignore[return-value]
+
+    @property
     def extent_px(self) -> float:
         """Larger side of the bounding box [px]."""
         return float(max(self.bbox[2] - self.bbox[0], self.bbox[3] - self.bbox[1]))
@@ -153,12 +158,8 @@ def _moments_from(mo: dict[str, float], ox: int, oy: int) -> EllipseMoments | No
     a = mo["m00"]
     if a <= 0:
         return None
-    sxy = mo["mu11"] / a
-    return EllipseMoments(
-        centre=np.array([mo["m10"] / a + ox, mo["m01"] / a + oy]),
-        cov=np.array([[mo["mu20"] / a, sxy], [sxy, mo["mu02"] / a]]),
-        area=float(a),
-    )
+    f = (mo["m10"] / a + ox, mo["m01"] / a + oy, mo["mu20"] / a, mo["mu11"] / a, mo["mu02"] / a)
+    return EllipseMoments(f, float(a))
 
 
 # flood-fill marks: the ring's pixels, then the white centre's, in a mask with a 1 px border
@@ -230,8 +231,8 @@ def _examine(
     inner = _moments_from(cv2.moments(centre, binaryImage=True), ox, oy)
     if outer is None or inner is None:
         return None
-    S = outer.cov
-    det = float(S[0, 0] * S[1, 1] - S[0, 1] * S[1, 0])
+    _, _, sxx, sxy, syy = outer.features
+    det = sxx * syy - sxy * sxy
     if det <= 0 or abs(4.0 * np.pi * math.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
         return None
     mean_filled = cv2.mean(g, filled)[0]

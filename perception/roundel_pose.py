@@ -92,11 +92,27 @@ class HandMarkerLayout:
 
 @dataclass(frozen=True)
 class EllipseMoments:
-    """Region moments of one filled ellipse in the image."""
+    """Region moments of one filled ellipse in the image: centroid ``m``, covariance ``S``."""
 
-    centre: np.ndarray  # (2,) [px]
-    cov: np.ndarray  # (2, 2) [px^2]
+    features: tuple[float, float, float, float, float]  # (m_x, m_y, S_00, S_01, S_11) [px, px^2]
     area: float  # [px^2]
+
+    @classmethod
+    def from_arrays(cls, centre: np.ndarray, cov: np.ndarray, area: float) -> EllipseMoments:
+        """From the centroid (2,) [px] and the covariance (2, 2) [px^2]."""
+        f = (centre[0], centre[1], cov[0, 0], cov[0, 1], cov[1, 1])
+        return cls(tuple(float(x) for x in f), float(area))  # type: ignore[arg-type]
+
+    @functools.cached_property
+    def centre(self) -> np.ndarray:
+        """(2,) centroid [px]."""
+        return np.array(self.features[:2])
+
+    @functools.cached_property
+    def cov(self) -> np.ndarray:
+        """(2, 2) covariance of the pixel coordinates [px^2]."""
+        _, _, sxx, sxy, syy = self.features
+        return np.array([[sxx, sxy], [sxy, syy]])
 
 
 @dataclass(frozen=True)
@@ -486,7 +502,10 @@ _FD_ROT = np.array([exp_rot(_FD_STEP * e) for e in np.eye(3)])  # (3, 3, 3) exp(
 
 @functools.lru_cache(maxsize=64)
 def _stacked_model(
-    ids: tuple[int, ...], layout: HandMarkerLayout, K: tuple[float, ...], cfg: PoseRefinementConfig
+    ids: tuple[int, ...],
+    layout: HandMarkerLayout,
+    intrinsics: CameraIntrinsics,
+    cfg: PoseRefinementConfig,
 ) -> tuple[EllipseModel, np.ndarray]:
     """The outer-then-inner ellipse model of markers ``ids`` and its feature weights (5, 2N).
 
@@ -495,7 +514,7 @@ def _stacked_model(
     n = len(ids)
     centres = np.asarray(layout.centres, dtype=float)[list(ids)]
     radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
-    model = EllipseModel(np.vstack([centres, centres]), radii, np.reshape(K, (3, 3)))
+    model = EllipseModel(np.vstack([centres, centres]), radii, intrinsics.K)
     w = np.empty((5, 2 * n))
     w[:2] = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
     w[2:] = 2.0 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n) * _SHAPE_SCALE[:, None]
@@ -520,19 +539,16 @@ class _FitProblem:
         self,
         measurements: Sequence[RoundelMeasurement],
         layout: HandMarkerLayout,
-        K: np.ndarray,
+        intrinsics: CameraIntrinsics,
         cfg: PoseRefinementConfig,
     ) -> None:
         ids = tuple(m.marker_id for m in measurements)
         n = len(ids)
         self.n = n
-        K_key = tuple(np.asarray(K, dtype=float).ravel().tolist())
-        self.model, w_base = _stacked_model(ids, layout, K_key, cfg)
+        self.model, w_base = _stacked_model(ids, layout, intrinsics, cfg)
         self.K = self.model.K
         ells = [m.outer for m in measurements] + [m.inner for m in measurements]
-        f_meas = np.empty((5, 2 * n))
-        f_meas[:2] = np.array([e.centre for e in ells]).T
-        f_meas[2:] = np.array([e.cov for e in ells]).reshape(2 * n, 4)[:, [0, 1, 3]].T
+        f_meas = np.array([e.features for e in ells]).T  # (5, 2N)
         a = np.sqrt(2.0 * (f_meas[2] + f_meas[4]))  # mean semi-axis [px]
         self.w = w_base.copy()
         self.w[2:] /= np.maximum(a, 0.5)
@@ -587,7 +603,7 @@ def refine_pose(
     ~``|delta|^2 f / z^2``, below 1e-3 px for the default).
     """
     cfg = cfg or PoseRefinementConfig()
-    prob = _FitProblem(measurements, layout, intrinsics.K, cfg)
+    prob = _FitProblem(measurements, layout, intrinsics, cfg)
     cMh = np.array(cMh0, dtype=float)
     lam = cfg.lm_lambda0
     r, J = prob.evaluate(cMh)

@@ -68,7 +68,11 @@ def _measurements_near(cMh: np.ndarray, ids: tuple[int, ...]) -> list[RoundelMea
     mo, So, _ = model_o.predict(M)
     mi, Si, _ = model_i.predict(M)
     return [
-        RoundelMeasurement(i, EllipseMoments(mo[k], So[k], 1.0), EllipseMoments(mi[k], Si[k], 1.0))
+        RoundelMeasurement(
+            i,
+            EllipseMoments.from_arrays(mo[k], So[k], 1.0),
+            EllipseMoments.from_arrays(mi[k], Si[k], 1.0),
+        )
         for k, i in enumerate(ids)
     ]
 
@@ -80,7 +84,7 @@ def test_fit_problem_jacobian_matches_central_differences(seed: int) -> None:
     rng = np.random.default_rng(7 + seed)
     cMh = _pose(rng)
     ids = ((0, 1, 3), (0, 1, 2, 3))[seed % 2]
-    prob = _FitProblem(_measurements_near(cMh, ids), LAYOUT, CAM.K, PoseRefinementConfig())
+    prob = _FitProblem(_measurements_near(cMh, ids), LAYOUT, CAM, PoseRefinementConfig())
     r, J = prob.evaluate(cMh)
     assert J is not None and r.shape == (10 * len(ids),) and J.shape == (10 * len(ids), 6)
     r_only, none = prob.evaluate(cMh, jacobian=False)
@@ -108,10 +112,14 @@ def test_rotation_about_the_plate_normal_leaves_a_centred_circle_unchanged() -> 
     mo, So, _ = EllipseModel(c, np.full(3, lay.outer_diameter / 2), CAM.K).predict(cMh)
     mi, Si, _ = EllipseModel(c, np.full(3, lay.inner_diameter / 2), CAM.K).predict(cMh)
     meas = [
-        RoundelMeasurement(i, EllipseMoments(mo[i], So[i], 1.0), EllipseMoments(mi[i], Si[i], 1.0))
+        RoundelMeasurement(
+            i,
+            EllipseMoments.from_arrays(mo[i], So[i], 1.0),
+            EllipseMoments.from_arrays(mi[i], Si[i], 1.0),
+        )
         for i in range(3)
     ]
-    _, J = _FitProblem(meas, lay, CAM.K, PoseRefinementConfig()).evaluate(cMh)
+    _, J = _FitProblem(meas, lay, CAM, PoseRefinementConfig()).evaluate(cMh)
     assert J is not None
     rows = J.reshape(5, 6, 6)  # features x (outer 0, 1, 2, inner 0, 1, 2) x parameters
     np.testing.assert_allclose(rows[:, [0, 3], 5], 0.0, atol=1e-4)  # the centred circle

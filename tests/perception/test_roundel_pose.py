@@ -40,7 +40,11 @@ def _exact_measurements(cMh: np.ndarray, ids=(0, 1, 2, 3)) -> list[RoundelMeasur
     mo, So, _ = predict_ellipses(cMh, c, np.full(n, LAYOUT.outer_diameter / 2), CAM.K)
     mi, Si, _ = predict_ellipses(cMh, c, np.full(n, LAYOUT.inner_diameter / 2), CAM.K)
     return [
-        RoundelMeasurement(i, EllipseMoments(mo[k], So[k], 1.0), EllipseMoments(mi[k], Si[k], 1.0))
+        RoundelMeasurement(
+            i,
+            EllipseMoments.from_arrays(mo[k], So[k], 1.0),
+            EllipseMoments.from_arrays(mi[k], Si[k], 1.0),
+        )
         for k, i in enumerate(ids)
     ]
 
@@ -157,8 +161,12 @@ def test_refine_pose_error_scales_with_centre_noise() -> None:
         meas = [
             RoundelMeasurement(
                 m.marker_id,
-                EllipseMoments(m.outer.centre + rng.normal(scale=0.05, size=2), m.outer.cov, 1.0),
-                EllipseMoments(m.inner.centre + rng.normal(scale=0.05, size=2), m.inner.cov, 1.0),
+                EllipseMoments.from_arrays(
+                    m.outer.centre + rng.normal(scale=0.05, size=2), m.outer.cov, 1.0
+                ),
+                EllipseMoments.from_arrays(
+                    m.inner.centre + rng.normal(scale=0.05, size=2), m.inner.cov, 1.0
+                ),
             )
             for m in _exact_measurements(M)
         ]
