@@ -432,9 +432,8 @@ def predict_ellipses(
     return m, S, p[..., 2]
 
 
-# (i, j) entries of the pixel dual conic Q* that give (m_x, m_y, A_00, A_01, A_11) and q_33
-_QI = np.array([0, 1, 0, 0, 1, 2])
-_QJ = np.array([2, 2, 0, 1, 1, 2])
+# entries of a flattened 3x3 pixel dual conic giving (m_x, m_y, A_00, A_01, A_11) x q_33
+_SEL = np.array([2, 5, 0, 1, 4])
 # S_ab = (m_a m_b - A_ab) / 4 for (ab) = (00, 01, 11)
 _PA = np.array([0, 0, 1])
 _PB = np.array([0, 1, 1])
@@ -444,44 +443,40 @@ class EllipseModel:
     """Predicted ellipses of fixed plate circles seen from one pose or a batch of poses.
 
     A circle of the plate (centre ``c_n = (x, y, 0, 1)`` in homogeneous plate coordinates,
-    radius ``rho_n``) has the dual conic ``C*_n = c_n c_n^T - rho_n^2 diag(1, 1, 0, 0)``; a pose
-    gives ``G = K [r_1 r_2 r_3 t]`` (3, 4) and the pixel dual conic
-
-    .. math:: Q^*_n = G C^*_n G^T = p_n p_n^T - \\rho_n^2 W, \\qquad
-              p_n = G c_n, \\quad W = g_1 g_1^T + g_2 g_2^T
-
-    (``g_j`` the columns of ``G``). Each ellipse is described by its five *features*
+    radius ``rho_n``) has the dual conic ``C*_n = c_n c_n^T - rho_n^2 diag(1, 1, 0, 0)``
+    (precomputed); a pose gives ``G = K [r_1 r_2 r_3 t]`` (3, 4) and the pixel dual conic
+    ``Q*_n = G C*_n G^T``. Each ellipse is described by its five *features*
     ``f = (m_x, m_y, S_00, S_01, S_11)``: with ``(m, A) = (Q*_{1:2,3}, Q*_{1:2,1:2}) / Q*_33``,
-    ``S_ab = (m_a m_b - A_ab) / 4`` (the module equations). Arrays are feature-major:
-    ``f`` is (..., 5, N).
+    ``S_ab = (m_a m_b - A_ab) / 4`` (the module equations).
     """
 
     def __init__(self, circles_h: np.ndarray, radii: np.ndarray, K: np.ndarray) -> None:
         c = np.asarray(circles_h, dtype=float)
+        rho2 = np.asarray(radii, dtype=float) ** 2
         self.K = np.asarray(K, dtype=float)
+        self.KI = self.K @ np.eye(3, 4)  # (3, 4): G = K [I 0] cMh
         self.n = len(c)
-        self.rho2 = np.asarray(radii, dtype=float) ** 2  # (N,)
-        self.chT = np.zeros((4, self.n))  # (4, N) homogeneous plate points (x, y, 0, 1)
-        self.chT[:2] = c.T
-        self.chT[3] = 1.0
+        ch = np.zeros((self.n, 4))  # (N, 4) homogeneous plate points (x, y, 0, 1)
+        ch[:, :2] = c
+        ch[:, 3] = 1.0
+        self.chT = ch.T.copy()
+        self.Cs = ch[:, :, None] * ch[:, None, :]  # (N, 4, 4) dual conics C*
+        self.Cs[:, 0, 0] -= rho2
+        self.Cs[:, 1, 1] -= rho2
 
     def features(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Features (..., 5, N) [px, px^2] and depths (..., N) [m] for poses ``cMh`` (..., 4, 4)."""
-        G = self.K @ cMh[..., :3, :]  # (..., 3, 4) plate-to-pixel map
-        p = G @ self.chT  # (..., 3, N) images of the circle centres (homogeneous)
-        g = G[..., :2]
-        W = g @ g.swapaxes(-1, -2)  # (..., 3, 3)
-        Q = p[..., _QI, :] * p[..., _QJ, :] - W[..., _QI, _QJ, None] * self.rho2  # (..., 6, N)
-        u = Q[..., :5, :] / Q[..., 5:, :]  # m_x, m_y, A_00, A_01, A_11
+        """Features (..., N, 5) [px, px^2] and depths (..., N) [m] for poses ``cMh`` (..., 4, 4)."""
+        G = (self.KI @ cMh)[..., None, :, :]  # (..., 1, 3, 4) plate-to-pixel map
+        Q = (G @ self.Cs @ G.swapaxes(-1, -2)).reshape(*G.shape[:-3], self.n, 9)  # Q*, flat
+        u = Q[..., _SEL] / Q[..., 8:]  # (..., N, 5): m_x, m_y, A_00, A_01, A_11
         f = u.copy()
-        f[..., 2:, :] = 0.25 * (u[..., _PA, :] * u[..., _PB, :] - u[..., 2:, :])
+        f[..., 2:] = 0.25 * (u[..., _PA] * u[..., _PB] - u[..., 2:])
         return f, cMh[..., 2, :] @ self.chT  # depth of the circle centres [m]
 
     def predict(self, cMh: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Centres (..., N, 2) [px], covariances (..., N, 2, 2) [px^2], depths (..., N) [m]."""
         f, z = self.features(cMh)
-        fT = f.swapaxes(-1, -2)  # (..., N, 5)
-        return fT[..., :2], fT[..., [2, 3, 3, 4]].reshape(*fT.shape[:-1], 2, 2), z
+        return f[..., :2], f[..., [2, 3, 3, 4]].reshape(*f.shape[:-1], 2, 2), z
 
 
 def _apply_step(cMh: np.ndarray, delta: np.ndarray) -> np.ndarray:
@@ -496,8 +491,12 @@ _SHAPE_SCALE = np.array([1.0, np.sqrt(2.0), 1.0])  # so that the shape residual 
 # forward-difference step of the fit's Jacobian [m, rad]: truncation ~h |f''| / |f'| ~ h / z
 # ~ 3e-7 relative, rounding ~eps |f| / (h |f'|) ~ 1e-9 relative
 _FD_STEP = 1e-7
-_FD_T = _FD_STEP * np.eye(3)
-_FD_ROT = np.array([exp_rot(_FD_STEP * e) for e in np.eye(3)])  # (3, 3, 3) exp(h [e_k]x)
+# the pose and its six perturbations: P_k = L_k cMh R_k, L_k translating by h e_k (k = 1..3),
+# R_k rotating by exp(h [e_k]x) in the hand frame (k = 4..6), the update of _apply_step
+_FD_LEFT = np.tile(np.eye(4), (7, 1, 1))
+_FD_LEFT[1:4, :3, 3] = _FD_STEP * np.eye(3)
+_FD_RIGHT = np.tile(np.eye(4), (7, 1, 1))
+_FD_RIGHT[4:7, :3, :3] = [exp_rot(_FD_STEP * e) for e in np.eye(3)]
 
 
 @functools.lru_cache(maxsize=64)
@@ -507,7 +506,7 @@ def _stacked_model(
     intrinsics: CameraIntrinsics,
     cfg: PoseRefinementConfig,
 ) -> tuple[EllipseModel, np.ndarray]:
-    """The outer-then-inner ellipse model of markers ``ids`` and its feature weights (5, 2N).
+    """The outer-then-inner ellipse model of markers ``ids`` and its feature weights (2N, 5).
 
     The shape weights are still to be divided by each measured ellipse's mean semi-axis.
     """
@@ -515,18 +514,18 @@ def _stacked_model(
     centres = np.asarray(layout.centres, dtype=float)[list(ids)]
     radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
     model = EllipseModel(np.vstack([centres, centres]), radii, intrinsics.K)
-    w = np.empty((5, 2 * n))
-    w[:2] = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
-    w[2:] = 2.0 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n) * _SHAPE_SCALE[:, None]
+    w = np.empty((2 * n, 5))
+    w[:, :2] = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)[:, None]
+    w[:, 2:] = 2.0 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n)[:, None] * _SHAPE_SCALE
     return model, w
 
 
 class _FitProblem:
     """Stacked measurements and the weighted residuals (with their Jacobian) of the fit.
 
-    Residuals: the weighted feature differences of :class:`EllipseModel` (5, 2N), flattened
-    (10 N,): ``w_c (m - m_meas)`` and ``w_s 2 / a (S_00, sqrt2 S_01, S_11) - ...`` [px] (``a``
-    the measured mean semi-axis) of the outer ellipses, then of the inner ones, per feature.
+    Residuals: the weighted feature differences of :class:`EllipseModel` (2N, 5), flattened
+    (10 N,): per ellipse (outer ellipses first, then inner), ``w_c (m - m_meas)`` and
+    ``w_s 2 / a (S_00, sqrt2 S_01, S_11) - ...`` [px] (``a`` the measured mean semi-axis).
 
     The Jacobian w.r.t. the pose update of :func:`_apply_step` is taken by forward
     differences in the same vectorised evaluation as the residuals: the features at the pose
@@ -548,12 +547,11 @@ class _FitProblem:
         self.model, w_base = _stacked_model(ids, layout, intrinsics, cfg)
         self.K = self.model.K
         ells = [m.outer for m in measurements] + [m.inner for m in measurements]
-        f_meas = np.array([e.features for e in ells]).T  # (5, 2N)
-        a = np.sqrt(2.0 * (f_meas[2] + f_meas[4]))  # mean semi-axis [px]
+        f_meas = np.array([e.features for e in ells])  # (2N, 5)
+        a = np.sqrt(2.0 * (f_meas[:, 2] + f_meas[:, 4]))  # mean semi-axis [px]
         self.w = w_base.copy()
-        self.w[2:] /= np.maximum(a, 0.5)
+        self.w[:, 2:] /= np.maximum(a, 0.5)[:, None]
         self.f_meas = f_meas
-        self._poses = np.empty((7, 4, 4))  # the pose and its six perturbations
 
     def evaluate(
         self, cMh: np.ndarray, jacobian: bool = True
@@ -562,26 +560,22 @@ class _FitProblem:
 
         A pose putting a marker behind the camera is invalid: residuals 1e6, Jacobian None.
         """
-        P = self._poses if jacobian else self._poses[:1]
-        P[:] = cMh
-        if jacobian:
-            P[1:4, :3, 3] += _FD_T
-            P[4:7, :3, :3] = cMh[:3, :3] @ _FD_ROT
+        P = _FD_LEFT @ cMh @ _FD_RIGHT if jacobian else cMh[None]
         f, z = self.model.features(P)
         if not z.min() > 1e-3:
             return np.full(10 * self.n, 1e6), None
-        rw = (f - self.f_meas) * self.w  # (P, 5, 2N)
-        r = rw[0].ravel()
+        rw = ((f - self.f_meas) * self.w).reshape(len(P), -1)  # (P, 10 N)
+        r = rw[0]
         if not jacobian:
             return r, None
-        return r, ((rw[1:] - rw[0]) * (1.0 / _FD_STEP)).reshape(6, -1).T
+        return r, ((rw[1:] - r) * (1.0 / _FD_STEP)).T
 
     def centre_residuals(self, r: np.ndarray, cMh: np.ndarray) -> np.ndarray:
         """(N, 2) predicted - measured outer-ellipse centres [px] (residuals ``r`` at ``cMh``)."""
         n = self.n
         if self.w[0, 0] > 0:
-            return (r.reshape(5, 2 * n)[:2, :n] / self.w[:2, :n]).T
-        return (self.model.features(cMh)[0][:2, :n] - self.f_meas[:2, :n]).T
+            return r.reshape(2 * n, 5)[:n, :2] / self.w[:n, :2]
+        return self.model.features(cMh)[0][:n, :2] - self.f_meas[:n, :2]
 
 
 def refine_pose(

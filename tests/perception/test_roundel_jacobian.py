@@ -121,6 +121,6 @@ def test_rotation_about_the_plate_normal_leaves_a_centred_circle_unchanged() -> 
     ]
     _, J = _FitProblem(meas, lay, CAM, PoseRefinementConfig()).evaluate(cMh)
     assert J is not None
-    rows = J.reshape(5, 6, 6)  # features x (outer 0, 1, 2, inner 0, 1, 2) x parameters
-    np.testing.assert_allclose(rows[:, [0, 3], 5], 0.0, atol=1e-4)  # the centred circle
-    assert np.abs(rows[:2, 1, 5]).max() > 10.0  # an off-axis circle moves
+    rows = J.reshape(6, 5, 6)  # (outer 0, 1, 2, inner 0, 1, 2) x features x parameters
+    np.testing.assert_allclose(rows[[0, 3], :, 5], 0.0, atol=1e-4)  # the centred circle
+    assert np.abs(rows[1, :2, 5]).max() > 10.0  # an off-axis circle moves
