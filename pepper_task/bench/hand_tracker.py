@@ -19,7 +19,9 @@ following frames are tracked frame to frame. A frame is *eligible* when every ro
 inside the image (3 px margin), the plate faces the camera within 60 deg and is 0.25-0.6 m away;
 the detection rate is over eligible frames. Errors are against ``sim.ground_truth.GroundTruth``
 (benchmarks may read the simulator). Times are per frame on one core: OpenCV is limited to one
-thread (``cv2.setNumThreads(1)``).
+thread (``cv2.setNumThreads(1)``). Each frame is tracked right after it is rendered, as in the
+mission's loop, so the tracker starts with the renderer's data in the caches: it takes ~1.5
+times as long as on frames rendered beforehand and tracked back to back.
 
 Optionally (``--synthetic-frames``) the same measurement on the synthetic renderer
 :mod:`perception.synthetic` (exact projective geometry, blur, noise), under ``"synthetic"``.
