@@ -328,6 +328,35 @@ def controller_calibration(seed: int, scale: float) -> CalibrationError:
     return CalibrationError.sample(np.random.default_rng([seed, 11]), scale)
 
 
+def viewer_unavailable() -> str:
+    """Why MuJoCo's viewer cannot open a window here ("" if it can).
+
+    Its native side ends the process when GLFW cannot initialise (no display), so this is
+    asked first, of GLFW itself.
+    """
+    import os
+    import warnings
+
+    if sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    ):
+        return "no display: DISPLAY and WAYLAND_DISPLAY are unset"
+    try:
+        import glfw
+    except Exception as exc:  # not installed, or its shared library cannot be loaded
+        return f"GLFW cannot be loaded ({exc})"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ok = bool(glfw.init())
+        except Exception as exc:  # GLFW's own error type when it cannot load
+            return f"GLFW cannot start ({exc})"
+    if not ok:
+        return "GLFW cannot open the display"
+    glfw.terminate()
+    return ""
+
+
 def run_mission(
     config: Config,
     seed: int,
@@ -480,7 +509,10 @@ def _run_mission(
             user_tick(tree, tick, context)
 
     viewer = None
-    if viewer_on:
+    why_not = viewer_unavailable() if viewer_on else ""
+    if why_not:
+        print(f"pepper-task: viewer unavailable ({why_not}); running headless", file=sys.stderr)
+    elif viewer_on:
         try:
             import mujoco.viewer
 

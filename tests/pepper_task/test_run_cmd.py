@@ -166,3 +166,27 @@ def test_end_to_end_real_perception_delivers(tmp_path: Path) -> None:
     assert min(following) >= 0.5
     taken = next(t for t in ticks if t["eval"]["taken"])
     assert 0.7 <= taken["eval"]["person_d"] <= 0.95
+
+
+def test_viewer_without_a_display_says_so_and_runs_headless(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """``--viewer`` on a machine with no display: MuJoCo's viewer would end the process from
+    native code (GLFW cannot initialise); instead one line on stderr, then the run goes on
+    headless to its report."""
+    from pepper_task.run_cmd import viewer_unavailable
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert "no display" in viewer_unavailable()
+    out = tmp_path / "viewer"
+    args = ["run", "--viewer", "--perception", "truth", "--out", str(out), "--seed", "0"]
+    code = main([*args, "--max-time", "1", "--no-gif", "--quiet"])
+    assert code == 1  # the mission needs more than 1 s: max time reached
+    err = capsys.readouterr().err
+    assert "pepper-task: viewer unavailable (no display" in err and "Traceback" not in err
+    report = json.loads((out / "report.json").read_text())
+    assert report["robot_stopped"] is True and report["sim_time_s"] <= 1.0 + 0.051
+    # a display that cannot be opened is asked of GLFW itself (or GLFW does not even load)
+    monkeypatch.setenv("DISPLAY", ":4097")
+    assert viewer_unavailable().startswith(("GLFW cannot open", "GLFW cannot be loaded"))
