@@ -35,7 +35,7 @@ from perception.people import PeopleDetector
 from perception.people_tracker import PeopleTracker, PersonStillDetector
 from servo.config import JointServoConfig, ServoConfig, ServoDofs
 from servo.follow import FollowConfig, FollowServo
-from servo.frames import PoseHistory, inv, make_pose, pose_error
+from servo.frames import PoseHistory, inv, make_pose, planar_pose, pose_error
 from servo.ik import CartesianMove, JointMove, MoveCommand, posture_move, solve_ik
 from servo.kinematics import KinematicModel
 from servo.laws import POSTURE_JOINTS, ArmRaiseMotion, BaseLaw, HandLaw
@@ -67,9 +67,7 @@ def model_q(robot: RobotInterface, model: KinematicModel) -> np.ndarray:
 
 def odometry_pose(robot: RobotInterface) -> np.ndarray:
     """``odomMb`` (4, 4) from the base odometry (x, y, yaw)."""
-    x, y, yaw = (float(v) for v in robot.base_odometry())
-    c, s = math.cos(yaw), math.sin(yaw)
-    return make_pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), [x, y, 0.0])
+    return planar_pose(*(float(v) for v in robot.base_odometry()))
 
 
 def top_grasp_oMhd(model: KinematicModel) -> np.ndarray:

@@ -38,7 +38,7 @@ from pepper_task.errors import ConfigError
 from perception.people import PeopleDetectionResult, PeopleDetector
 from perception.people_tracker import PeopleTracker
 from servo.follow import FollowCommand, FollowServo
-from servo.frames import PoseHistory
+from servo.frames import PoseHistory, planar_pose
 
 FOLLOWER_STATUSES = (
     "searching",
@@ -84,15 +84,6 @@ class FollowerStep:
     def failed(self) -> bool:
         """True for the terminal failures ``lost`` and ``not_found``."""
         return self.status in FAILED_STATUSES
-
-
-def odometry_pose(xyyaw: np.ndarray) -> np.ndarray:
-    """``odomMb`` (4, 4) from the base odometry ``(x [m], y [m], yaw [rad])``."""
-    c, s = math.cos(float(xyyaw[2])), math.sin(float(xyyaw[2]))
-    M = np.eye(4)
-    M[:2, :2] = [[c, -s], [s, c]]
-    M[:2, 3] = [float(xyyaw[0]), float(xyyaw[1])]
-    return M
 
 
 def retreat_only(
@@ -161,7 +152,7 @@ class PersonFollower:
         if self._failure is not None:
             f = self._failure
             return FollowerStep(f.status, f.reason, (0.0, 0.0, 0.0), now, f.target_id)
-        odomMb = odometry_pose(self.robot.base_odometry())
+        odomMb = planar_pose(*(float(v) for v in self.robot.base_odometry()))
         self._odom_history.add(now, odomMb)
         self._camera_history.add(now, bMc)
         result = None

@@ -24,6 +24,8 @@ expressed in the camera frame). Quaternions, where used, are (w, x, y, z) as in 
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -35,6 +37,15 @@ def make_pose(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.nd
         M[:3, :3] = R
     if t is not None:
         M[:3, 3] = t
+    return M
+
+
+def planar_pose(x: float, y: float, yaw: float) -> np.ndarray:
+    """(4, 4) pose of a planar (x [m], y [m], yaw [rad]) frame, e.g. ``odomMb`` from odometry."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    M = np.eye(4)
+    M[0, 0], M[0, 1], M[1, 0], M[1, 1] = c, -s, s, c
+    M[0, 3], M[1, 3] = x, y
     return M
 
 
