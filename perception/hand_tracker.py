@@ -18,6 +18,7 @@ figures, or "lost" with a reason -- never an exception for a bad image.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -75,6 +76,8 @@ class HandTrackerConfig:
     search_thresholds: int = 15  # thresholds tried per frame in a full search (whole sweep)
     identity_rel_tol: float = 0.35  # layout distance match: relative part
     identity_abs_tol: float = 0.004  # layout distance match: absolute part [m]
+    # when the distances name no full set: assignments tried from the image alone (0: off)
+    image_identity_tries: int = 3
     # tracking: a roundel is accepted only this close to where the predicted pose puts it:
     # gate = track_gate_extent x its extent + track_gate_px (neighbours are >= 0.67 extents
     # apart facing within 60 deg: 32 mm spacing x cos 60 deg / 24 mm)
@@ -94,6 +97,8 @@ class HandTrackerConfig:
             )
         if self.max_reprojection_error_px <= 0 or self.search_thresholds < 1:
             raise ConfigError("invalid hand tracker gate or search budget")
+        if self.image_identity_tries < 0:
+            raise ConfigError(f"image_identity_tries must be >= 0, got {self.image_identity_tries}")
         expected = self.layout.inner_diameter / self.layout.outer_diameter
         if abs(self.detector.diameter_ratio - expected) > 1e-9:
             raise ConfigError(
@@ -452,6 +457,10 @@ class HandTracker:
                 st.miss()
         if best is not None and best.ok:  # fewer than all markers: only after the full sweep
             return self._found_by_search(best)
+        # the layout's distances named no set that fits: name them from the image, once
+        obs = self._fit_first(self._image_identities(pool), grey, stamp)
+        if obs is not None and obs.ok:
+            return self._found_by_search(obs)
         self.reset()
         if best is not None:
             return best
@@ -491,14 +500,88 @@ class HandTracker:
         )
         if not hyps:
             return self._lost("roundels found do not match the hand layout", stamp, {})
+        return self._fit_first(
+            [{li: cands[j] for j, li in enumerate(a) if li >= 0} for a, _ in hyps], grey, stamp
+        )
+
+    def _fit_first(
+        self, assignments: list[dict[int, Roundel]], grey: np.ndarray, stamp: float
+    ) -> HandObservation | None:
+        """The first assignment whose search fit is accepted (else the first rejection)."""
         best: HandObservation | None = None
-        for assign, _ in hyps:
-            found = {li: cands[j] for j, li in enumerate(assign) if li >= 0}
+        for found in assignments:
             obs = self._fit(found, None, grey, stamp, mode="search")
             if obs.ok:
                 return obs
             best = best or obs
         return best
+
+    def _image_identities(self, cands: list[Roundel]) -> list[dict[int, Roundel]]:
+        """Identities of all the layout's markers from the image alone, best first.
+
+        Small, tilted roundels are localised too coarsely in depth (eq. 4.2) for the layout's
+        distances to name them (1-2 cm at 0.5 m and 50 deg). The assignments of the layout to
+        the largest candidates are then tried with the planar PnP of their centres (IPPE),
+        and the ``image_identity_tries`` with the smallest reprojection error (below twice the
+        fit's centre gate) go to the fit, whose ellipse residual gates them as any search
+        result. A convex layout images as a
+        convex polygon with its corners in the same cyclic order, so for one only the
+        ``2 n`` cyclic assignments of each candidate set's hull are tried (else all ``n!``).
+        """
+        cfg = self.config
+        n = cfg.layout.n_markers
+        if len(cands) < n or cfg.image_identity_tries < 1:
+            return []
+        pool = sorted(cands, key=lambda r: -r.outer.area)[: n + 1]
+        P = cfg.layout.points_h()
+        K = self.intrinsics.K
+        layout_hull = _hull_order(P[:, :2])
+        # the points' RMS reprojection error: the ellipse centres are not the projected circle
+        # centres (a few 0.1 px), so twice the fit's centre gate
+        max_rms = 2.0 * cfg.max_reprojection_error_px
+        ranked: list[tuple[float, tuple[int, ...]]] = []
+        for subset in itertools.combinations(range(len(pool)), n):
+            uv = np.array([pool[j].xy for j in subset])
+            if layout_hull is None:
+                perms: list[tuple[int, ...]] = list(itertools.permutations(range(n)))
+            else:
+                image_hull = _hull_order(uv)
+                if image_hull is None:  # not a convex polygon: not the plate
+                    continue
+                perms = []
+                for shift in range(n):
+                    for step in (1, -1):
+                        perm = [0] * n  # perm[c] = layout index of candidate c
+                        for k in range(n):
+                            perm[image_hull[(shift + step * k) % n]] = layout_hull[k]
+                        perms.append(tuple(perm))
+            for perm in perms:
+                try:
+                    k, rvecs, tvecs, err = cv2.solvePnPGeneric(
+                        P[list(perm)], uv, K, None, flags=cv2.SOLVEPNP_IPPE
+                    )
+                except cv2.error:
+                    continue
+                for i in range(k):
+                    rms = float(np.ravel(err)[i])
+                    if not rms <= max_rms:  # the fit's own centre gate cannot be met
+                        continue
+                    R, _ = cv2.Rodrigues(rvecs[i])
+                    t = tvecs[i].ravel()
+                    if t[2] > 0 and R[:, 2] @ t < 0:  # in front of the camera, facing it
+                        layout_ids = [0] * n
+                        for c, li in enumerate(perm):
+                            layout_ids[li] = subset[c]
+                        ranked.append((rms, tuple(layout_ids)))
+        ranked.sort()
+        out: list[dict[int, Roundel]] = []
+        for _, ids in ranked:
+            found = {li: pool[j] for li, j in enumerate(ids)}
+            if found not in out:
+                out.append(found)
+            if len(out) == cfg.image_identity_tries:
+                break
+        return out
 
     # ------------------------------------------------------------------------------------------
     def _accept(
@@ -559,6 +642,15 @@ class HandTracker:
             stamp=float(stamp),
             mode="",
         )
+
+
+def _hull_order(points: np.ndarray) -> list[int] | None:
+    """Indices of ``points`` (N, 2) in the cyclic order of their convex hull, or None if some
+    point is not a corner of it."""
+    hull = cv2.convexHull(np.asarray(points, dtype=np.float32), returnPoints=False)
+    if hull is None or len(hull) != len(points):
+        return None
+    return [int(i) for i in hull.ravel()]
 
 
 def _unique(found: dict[int, Roundel], keep: set[int] | None = None) -> dict[int, Roundel]:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -194,3 +195,41 @@ def test_constant_velocity_prediction_of_the_next_pose() -> None:
     et0, er0 = pose_error(tracker._cMh, M)  # zero-velocity prediction
     assert et < 0.5 * et0 and et < 0.003  # [m]
     assert er == pytest.approx(er0, abs=1e-12) and np.degrees(er) < 1.6
+
+
+def test_cold_search_names_small_tilted_roundels_from_the_image() -> None:
+    """0.5-0.56 m away and tilted 50-55 deg, each roundel is a ~9 px ellipse whose own
+    localisation (eq. 4.2) is 1-2 cm off in depth, too coarse for the layout's distances to
+    name the markers in some views; the planar PnP of every assignment names them there.
+    Every pose of the grid is found by a cold search, within 4 mm / 1.5 deg."""
+    opt = RenderOptions(blur_sigma_px=0.6, noise_sigma=2.0, background=120.0)
+    lost_by_distances = 0
+    for d, tilt, tdir, yaw in itertools.product(
+        (0.5, 0.56), (50.0, 55.0), np.radians([0, 90, 180, 270]), np.radians([0, 120])
+    ):
+        M = look_at_plate(np.array([0.02, 0.01, d]), tilt, tdir, yaw)
+        img = render_plate(M, CAM, LAYOUT, opt, np.random.default_rng(1))
+        obs = HandTracker(CAM).update(img, CAM, 0.0)
+        assert obs.ok and obs.mode == "search" and obs.markers_found == 4, (d, tilt, obs.reason)
+        t_err, r_err = pose_error(obs.cMh, M)
+        assert t_err < 0.004 and np.degrees(r_err) < 1.5, (d, tilt, t_err, np.degrees(r_err))
+        without = HandTracker(CAM, HandTrackerConfig(image_identity_tries=0)).update(img, CAM)
+        lost_by_distances += not without.ok
+    assert lost_by_distances >= 1  # the grid holds views the distances alone cannot name
+
+
+def test_roundels_that_are_not_the_plate_give_no_pose() -> None:
+    """Five loose roundels (not the hand's layout) in view: every search, including the
+    assignments named from the image, ends lost, with its reason."""
+    import cv2
+
+    rng = np.random.default_rng(5)
+    for _ in range(12):
+        img = np.full((CAM.height, CAM.width, 3), 140, np.uint8)
+        for _ in range(5):
+            c = (int(rng.uniform(30, 290)), int(rng.uniform(30, 210)))
+            r = int(rng.uniform(5, 12))
+            cv2.circle(img, c, r, (20, 20, 20), -1, cv2.LINE_AA)
+            cv2.circle(img, c, int(r * 0.42), (230, 230, 230), -1, cv2.LINE_AA)
+        obs = HandTracker(CAM).update(img, CAM, 0.0)
+        assert not obs.ok and obs.cMh is None and obs.reason
