@@ -524,9 +524,7 @@ class HandTracker:
         the largest candidates are then tried with the planar PnP of their centres (IPPE),
         and the ``image_identity_tries`` with the smallest reprojection error (below twice the
         fit's centre gate) go to the fit, whose ellipse residual gates them as any search
-        result. A convex layout images as a
-        convex polygon with its corners in the same cyclic order, so for one only the
-        ``2 n`` cyclic assignments of each candidate set's hull are tried (else all ``n!``).
+        result (:func:`_layout_assignments` says which assignments are tried).
         """
         cfg = self.config
         n = cfg.layout.n_markers
@@ -535,27 +533,13 @@ class HandTracker:
         pool = sorted(cands, key=lambda r: -r.outer.area)[: n + 1]
         P = cfg.layout.points_h()
         K = self.intrinsics.K
-        layout_hull = _hull_order(P[:, :2])
         # the points' RMS reprojection error: the ellipse centres are not the projected circle
         # centres (a few 0.1 px), so twice the fit's centre gate
         max_rms = 2.0 * cfg.max_reprojection_error_px
         ranked: list[tuple[float, tuple[int, ...]]] = []
         for subset in itertools.combinations(range(len(pool)), n):
             uv = np.array([pool[j].xy for j in subset])
-            if layout_hull is None:
-                perms: list[tuple[int, ...]] = list(itertools.permutations(range(n)))
-            else:
-                image_hull = _hull_order(uv)
-                if image_hull is None:  # not a convex polygon: not the plate
-                    continue
-                perms = []
-                for shift in range(n):
-                    for step in (1, -1):
-                        perm = [0] * n  # perm[c] = layout index of candidate c
-                        for k in range(n):
-                            perm[image_hull[(shift + step * k) % n]] = layout_hull[k]
-                        perms.append(tuple(perm))
-            for perm in perms:
+            for perm in _layout_assignments(uv, P[:, :2]):
                 try:
                     k, rvecs, tvecs, err = cv2.solvePnPGeneric(
                         P[list(perm)], uv, K, None, flags=cv2.SOLVEPNP_IPPE
@@ -642,6 +626,30 @@ class HandTracker:
             stamp=float(stamp),
             mode="",
         )
+
+
+def _layout_assignments(uv: np.ndarray, layout_xy: np.ndarray) -> list[tuple[int, ...]]:
+    """Which layout marker each of the image points ``uv`` (N, 2) may be: ``perm[c]``.
+
+    A convex layout images as a convex polygon with its corners in the same cyclic order, so
+    for one only the ``2 N`` cyclic assignments of the points' hull (either direction) are
+    possible, and none if the points are not a convex polygon; otherwise all ``N!``.
+    """
+    n = len(uv)
+    layout_hull = _hull_order(layout_xy)
+    if layout_hull is None:
+        return list(itertools.permutations(range(n)))
+    image_hull = _hull_order(uv)
+    if image_hull is None:
+        return []
+    out = []
+    for shift in range(n):
+        for step in (1, -1):
+            perm = [0] * n
+            for k in range(n):
+                perm[image_hull[(shift + step * k) % n]] = layout_hull[k]
+            out.append(tuple(perm))
+    return out
 
 
 def _hull_order(points: np.ndarray) -> list[int] | None:

@@ -233,3 +233,22 @@ def test_roundels_that_are_not_the_plate_give_no_pose() -> None:
             cv2.circle(img, c, int(r * 0.42), (230, 230, 230), -1, cv2.LINE_AA)
         obs = HandTracker(CAM).update(img, CAM, 0.0)
         assert not obs.ok and obs.cMh is None and obs.reason
+
+
+def test_image_assignments_keep_the_layouts_cyclic_order() -> None:
+    """A plate seen from any pose facing the camera: its marker images keep the layout's
+    cyclic order, so the true assignment is among the 8 cyclic ones; a non-convex set of
+    points cannot be the plate."""
+    from perception.hand_tracker import _layout_assignments
+
+    P = LAYOUT.points_h()
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        M = sample_pose(rng, CAM, LAYOUT)
+        X = M[:3, :3] @ P.T + M[:3, 3:4]
+        uv = (CAM.K @ X)[:2].T / X[2][:, None]
+        order = rng.permutation(4)  # candidates in any order
+        perms = _layout_assignments(uv[order], P[:, :2])
+        assert len(perms) == 8 and tuple(order.tolist()) in perms
+    concave = np.array([[0.0, 0.0], [10.0, 0.0], [5.0, 2.0], [5.0, 10.0]])
+    assert _layout_assignments(concave, P[:, :2]) == []
