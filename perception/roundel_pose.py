@@ -529,9 +529,9 @@ class _FitProblem:
 
     The Jacobian w.r.t. the pose update of :func:`_apply_step` is taken by forward
     differences in the same vectorised evaluation as the residuals: the features at the pose
-    and at its six perturbations ``t + h e_k``, ``R exp(h [e_k]x)`` (``h = 1e-7``), which
-    costs about half of the analytic derivatives of the conics and agrees with central
-    differences to ~1e-7 relative (tests/perception/test_roundel_jacobian.py).
+    and at its six perturbations ``t + h e_k``, ``R exp(h [e_k]x)`` (``h = 1e-7``): one
+    batched pass, half the time of the conics' analytic derivatives it replaced, agreeing
+    with central differences to ~1e-7 relative (tests/perception/test_roundel_jacobian.py).
     """
 
     def __init__(
