@@ -459,11 +459,12 @@ def _run_mission(
     mission = build_modules(robot, model, servo, box_tracker, hand_tracker, method=method)
     # stage 6 (pepper_task/delivery.py); the retract confirms the release by vision with a
     # box tracker of its own on the release camera (the person holds the box up ahead)
+    delivery_cfg = config.delivery.delivery_config()
     delivery = build_delivery_modules(
         robot,
         model,
-        box_tracker=release_box_tracker(config.delivery.delivery_config(), perception, truth),
-        config=config.delivery.delivery_config(),
+        box_tracker=release_box_tracker(delivery_cfg, perception, truth),
+        config=delivery_cfg,
     )
     modules = delivery.into(mission.modules, open_loop_reach=mission.open_loop, look=mission.look)
     reset_blackboard()

@@ -557,15 +557,11 @@ class HandTracker:
                         for c, li in enumerate(perm):
                             layout_ids[li] = subset[c]
                         ranked.append((rms, tuple(layout_ids)))
-        ranked.sort()
-        out: list[dict[int, Roundel]] = []
-        for _, ids in ranked:
-            found = {li: pool[j] for li, j in enumerate(ids)}
-            if found not in out:
-                out.append(found)
-            if len(out) == cfg.image_identity_tries:
-                break
-        return out
+        best = dict.fromkeys(ids for _, ids in sorted(ranked))  # distinct, best first
+        return [
+            {li: pool[j] for li, j in enumerate(ids)}
+            for ids in list(best)[: cfg.image_identity_tries]
+        ]
 
     # ------------------------------------------------------------------------------------------
     def _accept(

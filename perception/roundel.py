@@ -259,8 +259,6 @@ def _examine_segment(
 ) -> Roundel | None:
     """:func:`_examine` on segment ``label`` of a labelled window at image offset (ox, oy)."""
     x, y, w, h, area = stat.tolist()
-    if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
-        return None
     mk = np.zeros((h + 2, w + 2), np.uint8)
     mk[1:-1, 1:-1] = labels[y : y + h, x : x + w] == label
     return _examine(grey[y : y + h, x : x + w], mk, area, ox + x, oy + y, threshold, cfg)

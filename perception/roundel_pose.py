@@ -545,7 +545,6 @@ class _FitProblem:
         n = len(ids)
         self.n = n
         self.model, w_base = _stacked_model(ids, layout, intrinsics, cfg)
-        self.K = self.model.K
         ells = [m.outer for m in measurements] + [m.inner for m in measurements]
         f_meas = np.array([e.features for e in ells])  # (2N, 5)
         a = np.sqrt(2.0 * (f_meas[:, 2] + f_meas[:, 4]))  # mean semi-axis [px]

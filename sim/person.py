@@ -195,7 +195,9 @@ class YieldConfig:
         if not (0.0 < self.stop_m < self.slow_m and self.pass_m > 0.0):
             raise ConfigError(f"person yield: need 0 < stop_m < slow_m and pass_m > 0: {self}")
         if not (self.lookahead_m > 0.0 and self.sidestep_mps > 0.0 and self.face_m >= 0.0):
-            raise ConfigError(f"person yield: lookahead and sidestep speed must be > 0: {self}")
+            raise ConfigError(
+                f"person yield: lookahead and sidestep speed must be > 0, face_m >= 0: {self}"
+            )
 
 
 class Pedestrian:

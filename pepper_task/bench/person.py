@@ -229,11 +229,12 @@ def run_delivery_trial(
         mission = build_modules(
             robot, model, config.servo, TruthBoxTracker(truth), TruthHandTracker(truth)
         )
+        delivery_cfg = config.delivery.delivery_config()
         delivery = build_delivery_modules(
             robot,
             model,
-            box_tracker=release_box_tracker(config.delivery.delivery_config(), "real", truth),
-            config=config.delivery.delivery_config(),
+            box_tracker=release_box_tracker(delivery_cfg, "real", truth),
+            config=delivery_cfg,
         )
         # the grasp watch's reference: the scripted grasp, taken at the first comparison
         modules = delivery.into(
