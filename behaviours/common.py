@@ -15,13 +15,8 @@ import py_trees
 from py_trees.common import Access
 
 from behaviours import keys
-from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
-
-
-class BehavioursError(PepperTaskError):
-    """A leaf was built or set up with a module that does not fit its contract."""
-
+from behaviours.errors import BehavioursError
+from core.robot import RobotInterface
 
 # Values of every key before the first observation (see behaviours/keys.py).
 INITIAL_VALUES: dict[str, Any] = {

@@ -6,7 +6,7 @@ so the perception and servo packages need not import ``behaviours``. Observation
 command attributes are declared as read-only properties, so frozen dataclasses satisfy
 them.
 
-Poses are (4, 4) numpy arrays named ``aMb`` (servo/frames.py). Twists of the base are
+Poses are (4, 4) numpy arrays named ``aMb`` (core/frames.py). Twists of the base are
 (vx [m/s], vy [m/s], wz [rad/s]) in the base frame, as ``RobotInterface.set_base_velocity``.
 
 ===================== ====================================================================
@@ -30,7 +30,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 BOX_STATUSES = ("tracking", "initialising", "lost", "not_in_view")
 HAND_STATUSES = ("tracking", "lost")

@@ -18,7 +18,7 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours.common import check_contract, finite_pose, read, register
-from sim.interface import CameraFrame, RobotInterface
+from core.robot import CameraFrame, RobotInterface
 
 
 def sanitise(

@@ -8,7 +8,7 @@ from py_trees.common import Status
 from behaviours import keys
 from behaviours.common import check_contract, finite_pose, read, register, write
 from behaviours.contracts import GraspMonitor
-from pepper_task.errors import PepperTaskError
+from core.errors import PepperTaskError
 
 
 class MonitorGrasp(py_trees.behaviour.Behaviour):

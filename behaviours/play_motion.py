@@ -7,8 +7,8 @@ from py_trees.common import Status
 
 from behaviours.common import apply_command, check_contract, finite_command, joint_map
 from behaviours.contracts import Motion
-from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
+from core.errors import PepperTaskError
+from core.robot import RobotInterface
 
 
 class PlayMotion(py_trees.behaviour.Behaviour):

@@ -12,7 +12,7 @@ from behaviours import keys
 from behaviours.common import check_contract, finite_pose, read, register
 from behaviours.contracts import MotionCommand
 from behaviours.play_motion import PlayMotion
-from sim.interface import RobotInterface
+from core.robot import RobotInterface
 
 
 @runtime_checkable

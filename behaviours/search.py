@@ -6,7 +6,7 @@ from py_trees.common import Status
 
 from behaviours.contracts import Motion
 from behaviours.play_motion import PlayMotion
-from sim.interface import RobotInterface
+from core.robot import RobotInterface
 
 
 class Search(PlayMotion):

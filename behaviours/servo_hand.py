@@ -6,7 +6,7 @@ from behaviours import keys
 from behaviours.common import check_contract, finite_pose, joint_map, read
 from behaviours.contracts import HandServoLaw, ServoOutput
 from behaviours.servo_step import ServoStep
-from sim.interface import RobotInterface
+from core.robot import RobotInterface
 
 
 class ServoHand(ServoStep):

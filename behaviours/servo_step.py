@@ -26,8 +26,8 @@ from py_trees.common import Status
 
 from behaviours.common import apply_command, finite_command, register, write
 from behaviours.contracts import ServoOutput
-from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
+from core.errors import PepperTaskError
+from core.robot import RobotInterface
 
 
 class ServoStep(py_trees.behaviour.Behaviour):

@@ -6,7 +6,7 @@ import py_trees
 from py_trees.common import Status
 
 from behaviours.common import BehavioursError
-from sim.interface import RobotInterface
+from core.robot import RobotInterface
 
 
 class SetHand(py_trees.behaviour.Behaviour):

@@ -8,8 +8,8 @@ from behaviours import keys
 from behaviours.common import read, write
 from behaviours.contracts import BOX_STATUSES, BoxTracker
 from behaviours.frame_tracker import FrameTrackerLeaf, sanitise
-from pepper_task.errors import PepperTaskError
-from sim.interface import CameraFrame
+from core.errors import PepperTaskError
+from core.robot import CameraFrame
 
 _KEYS = (
     keys.BOX_STATUS,

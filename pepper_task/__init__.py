@@ -1,6 +1,6 @@
 """pepper_task: the application (CLI, configuration, mission runner, reports, benchmarks)."""
 
-from pepper_task.errors import PepperTaskError
+from core.errors import PepperTaskError
 
 __all__ = ["PepperTaskError"]
 __version__ = "0.1.0"

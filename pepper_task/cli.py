@@ -2,8 +2,8 @@
 
 Each subcommand lives in its own module exposing ``HELP`` (one line), ``add_arguments(parser)``
 and ``main(args) -> int``. A subcommand whose module is not installed is simply not offered.
-Errors the project raises on purpose (:class:`~pepper_task.errors.PepperTaskError`) become one
-line on stderr: exit 2 for bad input (:class:`~pepper_task.errors.ConfigError`), 1 otherwise.
+Errors the project raises on purpose (:class:`~core.errors.PepperTaskError`) become one
+line on stderr: exit 2 for bad input (:class:`~core.errors.ConfigError`), 1 otherwise.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import importlib.util
 import sys
 from collections.abc import Sequence
 
-from pepper_task.errors import ConfigError, PepperTaskError
+from core.errors import ConfigError, PepperTaskError
 
 # name -> (module, one-line help); "bench" subcommands are nested under ``pepper-task bench``.
 # A module is imported only when its subcommand is chosen, so a slow or broken module never

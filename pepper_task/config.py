@@ -3,7 +3,7 @@
 ``load_config(path)`` reads the file with :mod:`tomllib` and builds a :class:`Config`; keys
 that are absent keep their defaults (the thesis values where it gives them, see
 ``pepper_task/default.toml``, which equals the defaults). Bad input raises
-:class:`~pepper_task.errors.ConfigError` with ONE line naming the key, e.g.
+:class:`~core.errors.ConfigError` with ONE line naming the key, e.g.
 ``config: tree.timeouts.base_servo: expected a number, got 'ten' (str)`` or
 ``config: unknown key 'tree.tick_hz' (known: camera_timeout, ...)``.
 
@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from servo.config import TUNED_BASE_GAIN, TUNED_HAND_GAIN, ServoConfig
 
 if TYPE_CHECKING:

@@ -24,7 +24,7 @@ Why (issue #6, measured in ``pepper-task run``): with the head turned to the box
 +-29 deg field and is lost at once; the box held out at ``Z* = 1.2 m`` is beyond a person's
 reach; and coasting on a stale prediction once let the true distance fall to 0.25 m.
 
-Frames (``aMb``, servo/frames.py): b base_footprint, c bottom camera optical frame, t top
+Frames (``aMb``, core/frames.py): b base_footprint, c bottom camera optical frame, t top
 camera optical frame, g ``r_gripper``, o box, p person (floor point). Nothing here reads
 the simulator's truth; every robot transform comes from the controller's
 :class:`~servo.kinematics.KinematicModel` at the measured joint angles.
@@ -38,7 +38,10 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from pepper_task.errors import ConfigError, PepperTaskError
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError, PepperTaskError
+from core.model import BASE_FRAME
+from core.robot import RobotInterface
 from pepper_task.modules import (
     CAMERA_FRAME,
     GRIPPER_FRAME,
@@ -48,13 +51,10 @@ from pepper_task.modules import (
     PersonTrackerAdapter,
     model_q,
 )
-from perception.camera import CameraIntrinsics
 from perception.engagement import EngagementConfig
 from servo.follow import FollowConfig, FollowServo
 from servo.ik import JointMove, MoveCommand, posture_move
 from servo.kinematics import KinematicModel
-from servo.model_protocol import BASE_FRAME
-from sim.interface import RobotInterface
 from trees.mission import MissionModules
 
 HEAD_JOINTS: tuple[str, str] = ("HeadYaw", "HeadPitch")

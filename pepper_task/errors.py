@@ -1,15 +1,9 @@
-"""The project's exception base.
+"""Errors of the application (CLI, runs, benchmarks)."""
 
-This module imports nothing of the project, so every package (``sim``, ``servo``,
-``perception``, ``behaviours``, ``trees``) may derive its own error from it without
-reversing the dependency arrows. The CLI turns any :class:`PepperTaskError` into one
-clear line on stderr and exit code 2 (bad input) or 1 (a failed run).
-"""
+from __future__ import annotations
+
+from core.errors import PepperTaskError
 
 
-class PepperTaskError(Exception):
-    """Base of every error the project raises on purpose."""
-
-
-class ConfigError(PepperTaskError, ValueError):
-    """A configuration file or option is malformed or out of range."""
+class AppError(PepperTaskError):
+    """A command could not do its work (an unwritable output, a failed campaign job)."""

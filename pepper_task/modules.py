@@ -15,7 +15,7 @@ Adapters between the perception/servo packages and the leaves' contracts
 :class:`TurnSearch`          turn the base left and right (box search, person search)
 ============================ ===============================================================
 
-Frames (``aMb``, servo/frames.py): b base_footprint, c bottom camera optical frame,
+Frames (``aMb``, core/frames.py): b base_footprint, c bottom camera optical frame,
 d depth camera optical frame, h hand roundel plate, o box, p person (on the floor).
 Nothing here reads the simulator's truth: every pose comes from a tracker, every
 transform between robot frames from the controller's own :class:`KinematicModel`.
@@ -29,18 +29,18 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.frames import PoseHistory, inv, make_pose, planar_pose, pose_error
+from core.model import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, HAND_FRAME
+from core.robot import RobotInterface
 from perception.engagement import EngagementConfig, engagement_zone
 from perception.people import PeopleDetector
 from perception.people_tracker import PeopleTracker, PersonStillDetector
 from servo.config import JointServoConfig, ServoConfig, ServoDofs
 from servo.follow import FollowConfig, FollowServo
-from servo.frames import PoseHistory, inv, make_pose, planar_pose, pose_error
 from servo.ik import CartesianMove, JointMove, MoveCommand, posture_move, solve_ik
 from servo.kinematics import KinematicModel
 from servo.laws import POSTURE_JOINTS, ArmRaiseMotion, BaseLaw, HandLaw
-from servo.model_protocol import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, HAND_FRAME
-from sim.interface import RobotInterface
 from trees.mission import MissionModules
 
 DEPTH_FRAME = "CameraDepth_optical"
@@ -49,7 +49,7 @@ GRIPPER_FRAME = "r_gripper"
 BODY_JOINTS: tuple[str, ...] = POSTURE_JOINTS
 METHODS = ("pbvs6", "pbvs5", "openloop")
 #: r_gripper above the box centre in the top grasp [m]: palm on the top face (sim/assets
-#: geometry, the same figure as sim/scripted.py's scripted grasp).
+#: geometry, the same figure as pepper_task/scripted.py's scripted grasp).
 GRIPPER_ABOVE_BOX_CENTRE = 0.027
 
 
@@ -215,7 +215,7 @@ class AnchoredBoxTracker:
 def _blend(A: np.ndarray, B: np.ndarray, w: float) -> np.ndarray:
     """Pose a fraction ``w`` of the way from ``A`` to ``B``: translation linear, rotation
     along the geodesic, ``R = R_A exp(w log(R_A^T R_B))``."""
-    from servo.frames import exp_rot, thetau
+    from core.frames import exp_rot, thetau
 
     R = A[:3, :3] @ exp_rot(w * thetau(A[:3, :3].T @ B[:3, :3]))
     return make_pose(R, (1.0 - w) * A[:3, 3] + w * B[:3, 3])
@@ -283,7 +283,7 @@ class PersonTrackerAdapter:
         self.coast = 0.6  # [s] a confirmed track missed for less than this stays "visible"
         self.last = PersonObservation("lost", None, "no depth frame processed yet")
         # base and depth camera poses of the recent steps: a frame is placed with the poses
-        # of its capture time (servo.frames.PoseHistory)
+        # of its capture time (core.frames.PoseHistory)
         self._odom_history = PoseHistory()
         self._depth_history = PoseHistory()
 

@@ -21,7 +21,7 @@ at every control step what it is doing and why (``status`` one of ``FOLLOWER_STA
 The follower reads the robot (``depth_frame()``, ``base_odometry()``, ``time``) but does not
 command it: the caller applies ``base_velocity``. The depth camera's pose in the base,
 ``bMc``, comes from the caller (the kinematic model at the measured head angles). Both it and
-the odometry are recorded every step (:class:`servo.frames.PoseHistory`) so that a depth frame
+the odometry are recorded every step (:class:`core.frames.PoseHistory`) so that a depth frame
 is placed with the base and camera poses of its capture time, not of the (100 ms later)
 control step that processes it.
 Time is the simulation clock (``robot.time``).
@@ -34,11 +34,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
+from core.frames import PoseHistory, planar_pose
 from perception.people import PeopleDetectionResult, PeopleDetector
 from perception.people_tracker import PeopleTracker
 from servo.follow import FollowCommand, FollowServo
-from servo.frames import PoseHistory, planar_pose
 
 FOLLOWER_STATUSES = (
     "searching",

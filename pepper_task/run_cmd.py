@@ -29,8 +29,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
+from core.errors import ConfigError
 from pepper_task.config import Config, WorldSection, load_config
-from pepper_task.errors import ConfigError
 
 if TYPE_CHECKING:
     from servo.kinematics import CalibrationError
@@ -428,10 +428,10 @@ def _run_mission(
     user_tick: Any,
 ) -> dict[str, Any]:
     from behaviours.common import reset_blackboard
+    from core.frames import inv, pose_error
     from pepper_task.delivery import build_delivery_modules
     from pepper_task.modules import build_modules
     from perception.hand_tracker import HandTracker
-    from servo.frames import inv, pose_error
     from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover

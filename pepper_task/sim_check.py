@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 HELP = "render the bottom-camera, depth and third-person views to PNG; print physics speed"
 

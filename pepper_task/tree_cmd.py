@@ -9,7 +9,7 @@ from pathlib import Path
 import py_trees
 
 from pepper_task.config import load_config
-from pepper_task.errors import PepperTaskError
+from pepper_task.errors import AppError
 from trees.mission import build_mission_tree, unwired_modules
 
 HELP = "draw the mission behaviour tree (dot, svg, png, ascii txt) without running it"
@@ -34,7 +34,7 @@ def write_tree(out: Path, config_path: Path | None = None) -> dict[str, Path]:
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
-        raise PepperTaskError(f"cannot create output directory {out}: {exc.strerror}") from None
+        raise AppError(f"cannot create output directory {out}: {exc.strerror}") from None
     graph = py_trees.display.dot_tree(root)
     written: dict[str, Path] = {}
     text = py_trees.display.ascii_tree(root, show_status=False)

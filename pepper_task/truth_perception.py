@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
-from servo.frames import inv
+from core.camera import CameraIntrinsics
+from core.frames import inv
 from sim.ground_truth import GroundTruth
 
 

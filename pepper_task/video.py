@@ -13,7 +13,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 BOX_HALF = (0.0225, 0.0225, 0.05)  # [m] the box's half sizes (the tracker's CAD model)
 

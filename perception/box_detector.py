@@ -27,10 +27,10 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import make_pose
 from perception.box_model import BoxModel
-from perception.camera import CameraIntrinsics
-from servo.frames import make_pose
 
 
 @dataclass(frozen=True)

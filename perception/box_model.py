@@ -38,7 +38,7 @@ import cv2
 import numpy as np
 import tomllib
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 DEFAULT_MODEL = MODELS_DIR / "box.toml"

@@ -32,15 +32,15 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import pose_error
 from perception.box_detector import BoxDetector, BoxDetectorConfig
 from perception.box_model import DEFAULT_MODEL, BoxModel
 from perception.box_photometric import PhotometricAligner, PhotometricConfig
-from perception.camera import CameraIntrinsics
 from perception.klt import KltConfig, KltTracker
 from perception.moving_edges import EdgeSites, MovingEdgeConfig, track_lines
 from perception.vvs import VVSConfig, VVSResult, edge_residuals, solve_pose, tukey_weights
-from servo.frames import pose_error
 
 STATUSES = ("tracking", "initialising", "lost", "not_in_view")
 

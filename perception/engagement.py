@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 
 @dataclass(frozen=True)

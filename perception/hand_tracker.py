@@ -26,8 +26,8 @@ from typing import Protocol
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
 from perception.roundel import (
     AdaptiveThreshold,
     Roundel,

@@ -30,9 +30,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
 from perception.box_model import ModelLine
-from perception.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

@@ -68,11 +68,12 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError, PepperTaskError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from perception.errors import PerceptionError
 
 
-class PeoplePerceptionError(PepperTaskError):
+class PeoplePerceptionError(PerceptionError):
     """People detection or tracking was used against its contract (not a bad frame)."""
 
 
@@ -238,7 +239,7 @@ class PeopleDetector:
         self.config = config or PeopleDetectorConfig()
 
     def detect_frame(self, frame, bMc: np.ndarray) -> PeopleDetectionResult:
-        """Detect people in a :class:`sim.interface.DepthFrame` (duck-typed: depth, intrinsics,
+        """Detect people in a :class:`core.robot.DepthFrame` (duck-typed: depth, intrinsics,
         stamp), the depth camera's optical frame ``c`` being at ``bMc`` in the base frame."""
         if frame is None:
             return PeopleDetectionResult("empty_frame", "no depth frame has arrived")

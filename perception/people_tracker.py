@@ -58,7 +58,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from perception.people import PeoplePerceptionError, PersonDetection
 
 

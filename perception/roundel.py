@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from perception.roundel_pose import EllipseMoments
 
 

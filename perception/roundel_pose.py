@@ -2,7 +2,7 @@
 
 Conventions
 -----------
-Pixels ``(u, v)`` as in :mod:`perception.camera`; ``K`` is the calibration matrix. An ellipse is
+Pixels ``(u, v)`` as in :mod:`core.camera`; ``K`` is the calibration matrix. An ellipse is
 carried by its region moments: centroid ``m`` (2,) [px] and covariance ``S`` (2, 2) [px^2] of the
 filled ellipse, so that the ellipse is ``(x - m)^T (4 S)^{-1} (x - m) = 1`` (a uniform disk of
 radius ``a`` has ``S = a^2 / 4 I``).
@@ -36,9 +36,9 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
-from servo.frames import exp_rot, make_pose
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import exp_rot, make_pose
 
 
 @dataclass(frozen=True)

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from pepper_task.errors import PepperTaskError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.frames import exp_rot, make_pose
+from perception.errors import PerceptionError
 from perception.roundel_pose import HandMarkerLayout
-from servo.frames import exp_rot, make_pose
 
 
 @dataclass(frozen=True)
@@ -178,4 +178,4 @@ def sample_pose(
         M = look_at_plate(p, tilt, rng.uniform(0, 2 * np.pi), rng.uniform(-np.pi, np.pi))
         if in_view(M, cam, lay):
             return M
-    raise PepperTaskError("could not sample a pose with the plate in view")
+    raise PerceptionError("could not sample a pose with the plate in view")

@@ -36,9 +36,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
-from servo.frames import skew
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import skew
 
 TUKEY_C = 4.6851  # 95% efficiency under Gaussian noise
 

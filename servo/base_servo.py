@@ -27,9 +27,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.frames import twist_transform
 from servo.config import BaseServoConfig
 from servo.errors import ServoError
-from servo.frames import twist_transform
 from servo.gain import AdaptiveGain, continuity_term
 from servo.linalg import damped_pinv
 from servo.pbvs import camera_pose_error, interaction_matrix, pose_to_error

@@ -1,7 +1,7 @@
 """Frozen configuration of the servo laws, with the thesis's values as defaults.
 
 Every dataclass validates itself in ``__post_init__`` and raises
-:class:`pepper_task.errors.ConfigError` with one clear line. :meth:`ServoConfig.from_mapping`
+:class:`core.errors.ConfigError` with one clear line. :meth:`ServoConfig.from_mapping`
 builds the whole tree from a plain mapping (a parsed TOML table), keyed by field name.
 
 Units: gains in 1/s, velocities in rad/s (revolute joints) or m/s (base translation),
@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from servo.model_protocol import ARM_JOINTS, BASE_JOINTS
+from core.errors import ConfigError
+from core.model import ARM_JOINTS, BASE_JOINTS
 
 
 def _require(cond: bool, message: str) -> None:
@@ -232,7 +232,7 @@ THESIS_CDMO: tuple[float, ...] = (
 
 
 #: OUR desired box pose in the bottom camera for the base servo (stage 2), row-major 4x4.
-#: Derived from the simulated top grasp (sim/scripted.py's ``top_grasp_pose`` and its
+#: Derived from the simulated top grasp (pepper_task/scripted.py's ``top_grasp_pose`` and its
 #: damped least-squares IK over base + arm, nominal world), seeded with the shoulder rolled
 #: out (-0.3 rad) so the grasp posture ``GRASP_ARM_POSTURE`` keeps every arm joint >= 0.35 rad
 #: from its limits (``grasp_configuration``'s default seed lands 0.07 rad from the
@@ -249,7 +249,8 @@ SIM_CDMO: tuple[float, ...] = (
 
 #: Desired pose of the hand roundel plate in the box frame for the top grasp, row-major 4x4:
 #: ``oMhd = oMg gMh`` with ``oMg`` the scripted top grasp (palm on the top face, hand along
-#: the box x axis, gripper 2.7 cm above the box centre; sim/scripted.py) and ``gMh`` the plate
+#: the box x axis, gripper 2.7 cm above the box centre; pepper_task/scripted.py) and ``gMh``
+#: the plate
 #: on the back of the hand (1 cm behind and 5.1 cm above ``r_gripper``; sim/assets/pepper.xml).
 #: The scripted grasp closes the hand at this pose.
 SIM_OMHD: tuple[float, ...] = (
@@ -264,7 +265,8 @@ SIM_OMHD: tuple[float, ...] = (
 #: grasp (thesis figure 7.2 keeps the head still while servoing).
 DEFAULT_HEAD_POSTURE: tuple[tuple[str, float], ...] = (("HeadYaw", -0.5), ("HeadPitch", 0.0))
 
-#: Arm angles of the top grasp at the ``SIM_CDMO`` base placement (sim/scripted.py IK) [rad].
+#: Arm angles of the top grasp at the ``SIM_CDMO`` base placement (pepper_task/scripted.py
+#: IK) [rad].
 GRASP_ARM_POSTURE: tuple[tuple[str, float], ...] = (
     ("RShoulderPitch", 0.7485),
     ("RShoulderRoll", -0.3604),

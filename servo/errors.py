@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from pepper_task.errors import PepperTaskError
+from core.errors import PepperTaskError
 
 
 class ServoError(PepperTaskError):

@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 FOLLOW_STATUSES = ("following", "converged", "turning", "too_close", "evading", "invalid")
 

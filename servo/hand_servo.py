@@ -23,11 +23,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.frames import twist_transform
+from core.model import BASE_FRAME, BASE_JOINTS, HAND_FRAME, KinematicModel
 from servo.config import JointServoConfig
 from servo.errors import ServoError
-from servo.frames import twist_transform
 from servo.joint_servo import JointServo, JointStepInfo
-from servo.model_protocol import BASE_FRAME, BASE_JOINTS, HAND_FRAME, KinematicModel
 from servo.pbvs import hand_pose_error, interaction_matrix, pose_to_error
 
 #: Column of the (6,) twist (v, w) of base_footprint driven by each base DOF.

@@ -25,9 +25,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from core.frames import inv, thetau
+from core.model import KinematicModel
 from servo.errors import ServoError
-from servo.frames import inv, thetau
-from servo.model_protocol import KinematicModel
 
 
 @dataclass(frozen=True)

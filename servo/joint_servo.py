@@ -21,12 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.model import KinematicModel
 from servo.config import JointServoConfig
 from servo.errors import ServoError
 from servo.gain import AdaptiveGain, continuity_term
 from servo.joint_limits import clamp_to_position_limits, joint_limit_avoidance
 from servo.linalg import classical_projector, damped_pinv, large_projector, saturation_scale
-from servo.model_protocol import KinematicModel
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ calibration is poor (thesis chapter 4: that is why the hand is tracked by vision
 Configuration vector ``q`` (nq == nv here): the planar base ``base_x``, ``base_y`` [m] and
 ``base_yaw`` [rad] (one Pinocchio composite joint: slide x, slide y, hinge z, all relative to
 the odometry/world frame), then every hinge of the robot in MJCF order (legs, head, arms, hands,
-fingers) [rad]. Frames are the MJCF sites (see the frame table in :mod:`servo.frames`):
+fingers) [rad]. Frames are the MJCF sites (see the frame table in :mod:`core.frames`):
 ``base_footprint``, ``torso``, ``CameraBottom_optical``, ``CameraTop_optical``,
 ``CameraDepth_optical``, ``r_wrist``, ``r_gripper``, ``r_hand_markers``.
 
@@ -23,7 +23,6 @@ Calibration errors act on the model only:
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +30,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
+from core.model import read_velocity_limits
 
 DEFAULT_MJCF = Path(__file__).resolve().parent.parent / "sim" / "assets" / "pepper.xml"
 
@@ -115,17 +115,6 @@ class CalibrationError:
         t = tuple(float(v) for v in rng.normal(0.0, camera_translation_std_m * scale, 3))
         r = tuple(float(v) for v in rng.normal(0.0, camera_rotation_std_rad * scale, 3))
         return cls(offsets, scales, t, r)  # type: ignore[arg-type]
-
-
-def read_velocity_limits(mjcf_path: Path) -> dict[str, float]:
-    """``vmax_<joint>`` custom numerics of the MJCF [rad/s or m/s] by joint name."""
-    root = ET.parse(mjcf_path).getroot()
-    out: dict[str, float] = {}
-    for numeric in root.iter("numeric"):
-        name = numeric.get("name", "")
-        if name.startswith("vmax_"):
-            out[name[len("vmax_") :]] = float(numeric.get("data", "nan").split()[0])
-    return out
 
 
 class KinematicModel:

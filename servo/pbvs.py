@@ -35,8 +35,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.frames import inv, skew, thetau
 from servo.errors import ServoError
-from servo.frames import inv, skew, thetau
 
 
 def _pose(M: np.ndarray, name: str) -> np.ndarray:

@@ -1,10 +1,10 @@
 """Evaluation-only access to the simulator's true poses.
 
 Controllers and perception never get this object: they see the robot only through
-:class:`sim.interface.RobotInterface`. Tests, benchmarks and scripted helpers use
+:class:`core.robot.RobotInterface`. Tests, benchmarks and scripted helpers use
 ``GroundTruth(world)`` to measure errors against the truth.
 
-Poses are (4, 4) arrays ``aMb`` (see :mod:`servo.frames`): ``w`` world, ``b`` base_footprint,
+Poses are (4, 4) arrays ``aMb`` (see :mod:`core.frames`): ``w`` world, ``b`` base_footprint,
 ``c`` CameraBottom optical frame (z forward, x right, y down), ``h`` the roundel plate on the
 right hand, ``g`` the r_gripper site, ``o`` the box (centre, axes along its edges), ``p`` the
 person (on the floor, x along the walking direction).
@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from servo.frames import inv, make_pose
+from core.errors import ConfigError
+from core.frames import inv, make_pose
 from sim.world import World
 
 SITES = {

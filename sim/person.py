@@ -21,7 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 SCENARIOS: tuple[str, ...] = (
     "straight",

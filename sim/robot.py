@@ -1,4 +1,4 @@
-"""``SimRobot``: :class:`sim.interface.RobotInterface` on the MuJoCo world.
+"""``SimRobot``: :class:`core.robot.RobotInterface` on the MuJoCo world.
 
 Joints are commanded in velocity as ``pepper_control`` does (thesis chapter 6): each joint
 has a stiff position actuator whose target integrates the commanded velocity every physics
@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
-from servo.kinematics import read_velocity_limits
-from sim.interface import CameraFrame, DepthFrame
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.model import read_velocity_limits
+from core.robot import CameraFrame, DepthFrame
 from sim.world import INTRINSICS, PEPPER_XML, World
 
 COMMANDABLE: tuple[str, ...] = (

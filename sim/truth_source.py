@@ -24,9 +24,9 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
-from servo.frames import inv, make_pose
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import inv, make_pose
 from sim.world import INTRINSICS, World
 
 CAMERA_SITES = {"CameraBottom": "CameraBottom_optical", "CameraTop": "CameraTop_optical"}

@@ -30,8 +30,9 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from pepper_task.errors import ConfigError, PepperTaskError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from sim.errors import SimError
 from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -53,10 +54,6 @@ INTRINSICS: dict[str, CameraIntrinsics] = {
 
 
 ROBOT_PLACEMENTS = ("relative", "absolute")
-
-
-class SimError(PepperTaskError):
-    """The simulation cannot do what was asked (bad model, unstable physics)."""
 
 
 @dataclass(frozen=True)

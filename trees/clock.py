@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from sim.interface import RobotInterface
+from core.robot import RobotInterface
 
 Clock = Callable[[], float]  # () -> simulation time [s]; never wall time
 

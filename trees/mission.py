@@ -63,10 +63,10 @@ from behaviours.set_hand import SetHand
 from behaviours.track_box import TrackBox
 from behaviours.track_hand import TrackHand
 from behaviours.track_person import TrackPerson
+from core.robot import RobotInterface
 from pepper_task.config import TreeConfig
-from pepper_task.errors import PepperTaskError
-from sim.interface import RobotInterface
 from trees.clock import Clock, robot_clock
+from trees.errors import TreeError
 from trees.recovery import Recovery
 from trees.timeout import SimTimeout
 
@@ -110,7 +110,7 @@ class MissionModules:
     raise_return: Motion | None = None  # stage 3: come back with the hand above the table
 
 
-class UnwiredModuleError(PepperTaskError):
+class UnwiredModuleError(TreeError):
     """A placeholder module was used: the tree was built for drawing only."""
 
 

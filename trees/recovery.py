@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import py_trees
 from py_trees.common import Status
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from trees.clock import Clock
 
 

@@ -7,7 +7,7 @@ from collections import Counter
 import py_trees
 from py_trees.common import Status
 
-from pepper_task.errors import PepperTaskError
+from trees.errors import TreeError
 from trees.recovery import Recovery, RetryEvent
 from trees.timeout import SimTimeout
 
@@ -17,7 +17,7 @@ def statuses(root: py_trees.behaviour.Behaviour) -> dict[str, Status]:
     out: dict[str, Status] = {}
     for node in root.iterate():
         if node.name in out:
-            raise PepperTaskError(f"node name '{node.name}' is used twice in the tree")
+            raise TreeError(f"node name '{node.name}' is used twice in the tree")
         out[node.name] = node.status
     return out
 

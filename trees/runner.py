@@ -9,8 +9,8 @@ from dataclasses import dataclass, field
 import py_trees
 from py_trees.common import Status
 
-from pepper_task.errors import ConfigError
-from sim.interface import RobotInterface
+from core.errors import ConfigError
+from core.robot import RobotInterface
 from trees.recovery import RetryEvent
 from trees.report import failure_reason, retries_per_stage, retry_events, timeouts_per_stage
 

@@ -42,10 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import pose_error
 from perception.box_model import BoxModel
-from perception.camera import CameraIntrinsics
-from servo.frames import pose_error
 
 HELP = "box tracker: init success, speed and pose error on frames rendered from the world"
 CAMERA = "CameraBottom"
@@ -171,8 +171,8 @@ def random_placement(bw: BoxWorld, rng: np.random.Generator) -> float:
 def _arm_target(bw: BoxWorld, km, cover: float) -> np.ndarray:
     """Right-arm joint angles putting the gripper between the camera and the box, shifted
     sideways in the image so the hand covers about ``cover`` of the box's width."""
+    from pepper_task.scripted import measured_q, solve_ik
     from servo.kinematics import RIGHT_ARM
-    from sim.scripted import measured_q, solve_ik
 
     wMc, wMo = bw.truth.wMc, bw.truth.wMo
     c, o = wMc[:3, 3], wMo[:3, 3]

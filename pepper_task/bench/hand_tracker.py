@@ -39,11 +39,11 @@ from typing import Any
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import exp_rot, inv, make_pose, pose_error
 from perception.roundel_pose import HandMarkerLayout
 from perception.synthetic import in_view
-from servo.frames import exp_rot, inv, make_pose, pose_error
 
 HELP = "measure the roundel hand tracker: detection rate, time per frame, pose error"
 

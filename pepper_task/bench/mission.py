@@ -38,13 +38,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TypeVar
 
+from core.errors import ConfigError, PepperTaskError
 from pepper_task.bench.mission_report import (
     METHODS,
     markdown_report,
     summarise,
     write_plots,
 )
-from pepper_task.errors import ConfigError, PepperTaskError
+from pepper_task.errors import AppError
 
 HELP = "seeded whole-mission trials per method against thesis table 8.1"
 
@@ -357,7 +358,7 @@ def run_jobs(
     worker ran it; otherwise the jobs run here, one after the other. ``fn`` must be a
     module-level function (it is pickled by name). A job whose process raises or dies
     (signal, ``os._exit``) becomes ``on_crash(job, message)``, or a
-    :class:`~pepper_task.errors.PepperTaskError` without ``on_crash``. ``on_result(result,
+    :class:`~core.errors.PepperTaskError` without ``on_crash``. ``on_result(result,
     bar)`` is called as each job finishes (in completion order) with the tqdm bar.
     ``interruptible``: on Ctrl-C (KeyboardInterrupt) the running jobs are ended and the
     list is returned with None for the unfinished jobs, instead of raising.
@@ -372,7 +373,7 @@ def run_jobs(
     def finish(i: int, status: str, value: Any) -> None:
         if status != "ok":
             if on_crash is None:
-                raise PepperTaskError(f"{desc}: job {i} failed: {value}")
+                raise AppError(f"{desc}: job {i} failed: {value}")
             value = on_crash(jobs[i], str(value))
         results[i] = value
         if on_result is not None:
@@ -722,7 +723,7 @@ def main(args: argparse.Namespace) -> int:
     if args.report_only:
         return report_only(args.out, not args.no_plots)
     if not callable(getattr(run_cmd, "run_mission", None)):
-        raise PepperTaskError("pepper_task.run_cmd.run_mission is not available")
+        raise AppError("pepper_task.run_cmd.run_mission is not available")
     methods = parse_methods(args.method)
     overrides = benchmark_overrides(args)
     config = load_config(args.config)

@@ -11,7 +11,7 @@ episodes of the MuJoCo world, one after the other in the same worker:
    -> :class:`servo.follow.FollowServo`, ``Z* = 1.2 m``, thesis A.5). No arm, no box: this
    episode measures perception and following alone, at a constant ``Z*``.
 2. **deliver** (the mission's world, :func:`pepper_task.run_cmd.make_world`): the box is
-   grasped and lifted by :func:`sim.scripted.scripted_grasp` (set-up, reads the simulator's
+   grasped and lifted by :func:`pepper_task.scripted.scripted_grasp` (set-up, reads the simulator's
    truth), the head is put where stages 1-5 leave it, then the mission's own ``6 Deliver``
    subtree (:func:`trees.mission.build_mission_tree`, its last stage) runs on the stage-6
    modules of :func:`pepper_task.delivery.build_delivery_modules` with the mission's
@@ -62,7 +62,7 @@ from typing import Any
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 
 HELP = "measure people detection, person following and box delivery in the simulated world"
 
@@ -202,12 +202,12 @@ def run_delivery_trial(
     from pepper_task.delivery import build_delivery_modules
     from pepper_task.modules import VisionGraspMonitor, build_modules
     from pepper_task.run_cmd import controller_calibration, make_world, release_box_tracker
+    from pepper_task.scripted import scripted_grasp
     from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
     from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
-    from sim.scripted import scripted_grasp
     from trees.mission import build_mission_tree
     from trees.runner import run_tree
 

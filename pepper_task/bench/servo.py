@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from servo.config import (
     TUNED_HAND_GAIN,
     AdaptiveGainConfig,
@@ -143,7 +143,7 @@ class Episode:
 
     def goal_base_pose(self) -> tuple[float, float, float]:
         """(x, y, yaw) of the base where the true ``cMo`` equals ``cdMo`` (planar part)."""
-        from servo.frames import inv
+        from core.frames import inv
 
         bMc = self.truth.relative("b", "c")
         wMb = self.truth.wMo @ inv(self.servo_config.base.cdMo_matrix) @ inv(bMc)
@@ -168,8 +168,8 @@ class Episode:
 
     def hand_error(self, oMhd: np.ndarray) -> tuple[float, float]:
         """True (||t|| [m], theta [rad]) of ``hdMh`` now."""
+        from core.frames import inv
         from servo.criteria import error_norms
-        from servo.frames import inv
         from servo.pbvs import pose_to_error
 
         hdMh = inv(self.truth.wMo @ oMhd) @ self.truth.wMh
@@ -265,7 +265,7 @@ def run_hand_servo(
 
 def run_base_servo(ep: Episode, time_limit: float, gain: AdaptiveGainConfig) -> ServoTrace:
     """Stage 2: base PBVS on ``cdMo`` until its stop thresholds or ``time_limit`` [s]."""
-    from servo.frames import pose_error
+    from core.frames import pose_error
     from servo.laws import BaseLaw
 
     robot = ep.robot
@@ -309,7 +309,7 @@ class LiftResult:
 
 def close_and_lift(ep: Episode, lift: float = 0.10, hold: float = 2.0) -> LiftResult:
     """Close the hand (1 s), raise the gripper ``lift`` [m] in 1.5 s, hold ``hold`` [s]."""
-    from sim.scripted import follow_pose, measured_q
+    from pepper_task.scripted import follow_pose, measured_q
 
     robot = ep.robot
     robot.set_hand(1.0)

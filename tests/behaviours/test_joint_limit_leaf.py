@@ -24,11 +24,11 @@ from tree_fakes import FakeRobot
 from behaviours import keys
 from behaviours.common import reset_blackboard
 from behaviours.servo_hand import ServoHand
+from core.model import ARM_JOINTS, CAMERA_FRAME, HAND_FRAME
 from pepper_task.config import Config
 from pepper_task.modules import hand_servo_config, top_grasp_oMhd
 from servo.kinematics import KinematicModel
 from servo.laws import HandLaw
-from servo.model_protocol import ARM_JOINTS, CAMERA_FRAME, HAND_FRAME
 
 ELBOW = "RElbowRoll"
 

@@ -28,7 +28,7 @@ from behaviours.common import INITIAL_VALUES, BehavioursError
 from behaviours.track_box import TrackBox
 from behaviours.track_hand import TrackHand
 from behaviours.track_person import TrackPerson
-from pepper_task.errors import PepperTaskError
+from core.errors import PepperTaskError
 
 
 def reader(*names: str) -> py_trees.blackboard.Client:

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
-from sim.interface import CameraFrame
+from core.camera import CameraIntrinsics
+from core.robot import CameraFrame
 from trees.mission import MissionModules
 
 ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw")

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core.errors import ConfigError
 from pepper_task.bench.person import _jsonable, main, summarize
-from pepper_task.errors import ConfigError
 from sim.handover import HandoverConfig
 
 

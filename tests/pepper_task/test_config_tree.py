@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 import tomllib
 
+from core.errors import ConfigError
 from pepper_task.config import (
     DEFAULT_TOML,
     Config,
@@ -18,7 +19,6 @@ from pepper_task.config import (
     parse_config,
     with_overrides,
 )
-from pepper_task.errors import ConfigError
 from servo.config import TUNED_BASE_GAIN, TUNED_HAND_GAIN, ServoConfig, ServoDofs
 
 

@@ -2,7 +2,7 @@
 
 Unit tests of the hand-over law and the release check on fakes, then the stage-6 subtree
 (the same leaves as trees/mission.py's "6 Deliver") in the MuJoCo world, starting from a box
-lifted by sim/scripted.py's scripted grasp. The simulator's truth sets the scene up and
+lifted by pepper_task/scripted.py's scripted grasp. The simulator's truth sets the scene up and
 measures the outcome; every module under test runs on rendered depth/camera frames, except
 the release check's box tracker, which is the labelled truth test mode (top camera).
 """
@@ -24,6 +24,8 @@ from behaviours.play_motion import PlayMotion
 from behaviours.search import Search
 from behaviours.set_hand import SetHand
 from behaviours.track_person import TrackPerson
+from core.errors import ConfigError
+from core.frames import make_pose
 from pepper_task.config import TreeConfig
 from pepper_task.delivery import (
     ConfirmedRetract,
@@ -36,17 +38,15 @@ from pepper_task.delivery import (
     build_delivery_modules,
     head_velocities,
 )
-from pepper_task.errors import ConfigError
+from pepper_task.scripted import scripted_grasp
 from pepper_task.truth_perception import TruthBoxObservation, _in_view
 from servo.config import DEFAULT_HEAD_POSTURE
-from servo.frames import make_pose
 from servo.kinematics import CalibrationError, KinematicModel
 from sim.ground_truth import GroundTruth
 from sim.handover import PersonHandover
 from sim.person import PersonPath
 from sim.person_scenarios import use_path
 from sim.robot import SimRobot
-from sim.scripted import scripted_grasp
 from sim.world import World, WorldConfig
 from trees.clock import robot_clock
 from trees.recovery import Recovery

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
+from core.frames import PoseHistory, exp_rot, make_pose, thetau
 from pepper_task.person_follower import PersonFollower
-from servo.frames import PoseHistory, exp_rot, make_pose, thetau
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot
 from sim.world import World, WorldConfig

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from core.errors import ConfigError
 from pepper_task.cli import main
-from pepper_task.errors import ConfigError
 
 STAGES = ["init_tracker", "base_servo", "raise_arm", "hand_servo", "close_and_lift", "deliver"]
 

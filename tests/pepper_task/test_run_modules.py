@@ -9,6 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from core.frames import exp_rot, inv, make_pose, pose_error
+from core.model import BASE_FRAME, CAMERA_FRAME
 from pepper_task.config import Config, WorldSection
 from pepper_task.modules import (
     AnchoredBoxTracker,
@@ -18,9 +20,7 @@ from pepper_task.modules import (
     _blend,
 )
 from pepper_task.run_cmd import _GraspWatch, calibration_summary
-from servo.frames import exp_rot, inv, make_pose, pose_error
 from servo.kinematics import CalibrationError, KinematicModel
-from servo.model_protocol import BASE_FRAME, CAMERA_FRAME
 
 
 class OdoRobot:

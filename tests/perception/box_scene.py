@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.camera import CameraIntrinsics
+from core.frames import make_pose
 from perception.box_model import DEFAULT_MODEL, BoxModel
-from perception.camera import CameraIntrinsics
-from servo.frames import make_pose
 
 FLIP = np.diag([1.0, -1.0, -1.0])
 TABLE_TOP = 0.72  # [m] height of the table surface

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 # Pepper's CameraDepth: on the head, ~1.15 m above the floor, looking forward and slightly down.
 DEPTH_CAMERA_HEIGHT_M = 1.15

@@ -5,9 +5,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
+from core.frames import make_pose
 from perception.box_model import DEFAULT_MODEL, BoxModel
-from servo.frames import make_pose
 
 
 @pytest.fixture(scope="module")

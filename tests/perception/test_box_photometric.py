@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from box_scene import BoxScene, orbit_pose
 
+from core.camera import CameraIntrinsics
+from core.frames import exp_rot, make_pose, pose_error
 from pepper_task.bench.box_tracker import BoxWorld, random_placement
 from perception.box_model import DEFAULT_MODEL, BoxModel
 from perception.box_photometric import PhotometricAligner, PhotometricConfig
-from perception.camera import CameraIntrinsics
 from perception.vvs import apply_twist
-from servo.frames import exp_rot, make_pose, pose_error
 
 K = CameraIntrinsics()
 

@@ -6,9 +6,9 @@ recovery after loss."""
 import numpy as np
 import pytest
 
+from core.frames import pose_error
 from pepper_task.bench.box_tracker import BoxWorld, init_ok, random_placement, world_sequence
 from perception.box_tracker import BoxObservation, BoxTracker, BoxTrackerConfig
-from servo.frames import pose_error
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from perception.engagement import EngagementConfig, EngagementMonitor, engagement_zone
 
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 from synthetic_roundels import RenderOptions, look_at_plate, render_plate, sample_pose
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import exp_rot, make_pose, pose_error
 from perception.hand_tracker import HandObservation, HandTracker, HandTrackerConfig
 from perception.roundel_pose import HandMarkerLayout
-from servo.frames import exp_rot, make_pose, pose_error
 
 CAM = CameraIntrinsics()
 LAYOUT = HandMarkerLayout()

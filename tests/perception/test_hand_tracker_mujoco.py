@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from core.frames import pose_error
 from perception.hand_tracker import HandTracker
-from servo.frames import pose_error
 
 pytest.importorskip("mujoco")
 bench = pytest.importorskip("pepper_task.bench.hand_tracker")

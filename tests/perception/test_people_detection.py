@@ -14,8 +14,8 @@ from synthetic_depth import (
     table_primitives,
 )
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
 from perception.people import (
     PeopleDetector,
     PeopleDetectorConfig,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from perception.people import PeoplePerceptionError
 from perception.people_tracker import (
     PeopleTracker,

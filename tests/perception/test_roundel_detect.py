@@ -6,7 +6,7 @@ import numpy as np
 from synthetic_roundels import RenderOptions, look_at_plate, render_plate
 
 import perception.roundel as roundel_module
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 from perception.roundel import (
     AdaptiveThreshold,
     RoundelDetectorConfig,

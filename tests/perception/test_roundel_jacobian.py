@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from synthetic_roundels import look_at_plate
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 from perception.roundel_pose import (
     EllipseModel,
     EllipseMoments,

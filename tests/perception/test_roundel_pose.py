@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from synthetic_roundels import look_at_plate
 
-from pepper_task.errors import ConfigError
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.errors import ConfigError
+from core.frames import exp_rot, make_pose, pose_error
 from perception.roundel_pose import (
     EllipseMoments,
     HandMarkerLayout,
@@ -23,7 +24,6 @@ from perception.roundel_pose import (
     refine_pose,
     rigid_fit,
 )
-from servo.frames import exp_rot, make_pose, pose_error
 
 CAM = CameraIntrinsics()
 LAYOUT = HandMarkerLayout()

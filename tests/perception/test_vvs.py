@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
+from core.frames import exp_rot, make_pose, pose_error
 from perception.vvs import (
     VVSConfig,
     apply_twist,
@@ -13,7 +14,6 @@ from perception.vvs import (
     solve_pose,
     tukey_weights,
 )
-from servo.frames import exp_rot, make_pose, pose_error
 
 K = CameraIntrinsics()
 

@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from servo_testmodel import Q_GOAL, StandInPepper, integrate
 
+from core.frames import exp_rot, inv, make_pose
+from core.model import ARM_JOINTS, BASE_JOINTS, CAMERA_FRAME, HAND_FRAME
 from servo.config import JointServoConfig
-from servo.frames import exp_rot, inv, make_pose
 from servo.hand_servo import HandServo
-from servo.model_protocol import ARM_JOINTS, BASE_JOINTS, CAMERA_FRAME, HAND_FRAME
 
 #: The box on the table in front of the robot (odometry frame).
 W_M_O = make_pose(exp_rot([0.0, 0.0, 0.3]), [0.45, -0.15, 0.75])

@@ -3,7 +3,7 @@
 Planar base (``base_x``, ``base_y`` prismatic in the odometry frame, ``base_yaw``), a fixed
 torso, a head (``HeadYaw``, ``HeadPitch``) carrying the bottom camera pitched down, and a
 five-joint right arm with Pepper's joint axes, offsets (URDF) and limits, the hand marker
-frame at ``eMh`` of thesis appendix A.2.1. It satisfies ``servo.model_protocol.KinematicModel``
+frame at ``eMh`` of thesis appendix A.2.1. It satisfies ``core.model.KinematicModel``
 and can be *miscalibrated* (link lengths, camera and hand offsets scaled) to play the
 controller's own model against a "true" one.
 """
@@ -15,8 +15,8 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pinocchio as pin
 
-from servo.frames import exp_rot, inv, make_pose
-from servo.model_protocol import ARM_JOINTS, BASE_JOINTS
+from core.frames import exp_rot, inv, make_pose
+from core.model import ARM_JOINTS, BASE_JOINTS
 
 #: Thesis appendix A.2.1, hand markers in the RWristYaw frame.
 EMH = np.array(

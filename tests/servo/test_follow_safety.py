@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from servo.follow import FollowConfig, FollowServo
 
 SAFETY = FollowConfig().safety_distance_m  # [m]

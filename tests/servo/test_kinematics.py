@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from servo.frames import inv
+from core.frames import inv
 from servo.kinematics import BASE_JOINTS, RIGHT_ARM, CalibrationError, KinematicModel
 
 FRAMES = ("r_wrist", "r_gripper", "r_hand_markers", "CameraBottom_optical", "torso")

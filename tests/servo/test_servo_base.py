@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from servo_testmodel import Q_GOAL, StandInPepper, integrate
 
+from core.frames import inv
+from core.model import BASE_FRAME, CAMERA_FRAME
 from servo.base_servo import BaseServo, base_task_jacobian
 from servo.config import THESIS_CDMO, AdaptiveGainConfig, BaseServoConfig
-from servo.frames import inv
-from servo.model_protocol import BASE_FRAME, CAMERA_FRAME
 from servo.pbvs import camera_pose_error, pose_to_error
 
 DT = 0.05

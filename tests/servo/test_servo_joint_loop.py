@@ -5,9 +5,9 @@ import pytest
 from servo_loop import START, offset, run_hand_loop
 from servo_testmodel import Q_GOAL, StandInPepper
 
+from core.frames import exp_rot, make_pose
 from servo.config import AdaptiveGainConfig, JointServoConfig, ServoDofs
 from servo.criteria import error_norms
-from servo.frames import exp_rot, make_pose
 from servo.hand_servo import hand_task_jacobian
 
 DT = 0.05  # [s] 20 Hz

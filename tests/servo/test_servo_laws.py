@@ -7,10 +7,10 @@ from servo_loop import START, W_M_O, goal_transform
 from servo_testmodel import Q_GOAL, StandInPepper, integrate
 
 from behaviours.contracts import BaseServoLaw, HandServoLaw, Motion
+from core.frames import inv
+from core.model import ARM_JOINTS, CAMERA_FRAME, HAND_FRAME
 from servo.config import AdaptiveGainConfig, ArmRaiseConfig, JointServoConfig, StopConfig
-from servo.frames import inv
 from servo.laws import ArmRaiseMotion, BaseLaw, HandLaw
-from servo.model_protocol import ARM_JOINTS, CAMERA_FRAME, HAND_FRAME
 
 
 def test_hand_law_converges_and_then_commands_zero() -> None:

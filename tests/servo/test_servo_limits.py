@@ -5,6 +5,8 @@ import pytest
 from servo_loop import START, goal_transform, offset, run_hand_loop
 from servo_testmodel import ARM_LIMITS, Q_GOAL, StandInPepper
 
+from core.frames import make_pose
+from core.model import ARM_JOINTS
 from servo.config import (
     AdaptiveGainConfig,
     DampingConfig,
@@ -13,7 +15,6 @@ from servo.config import (
     ServoDofs,
 )
 from servo.errors import ServoError
-from servo.frames import make_pose
 from servo.joint_limits import activation, clamp_to_position_limits, velocity_bounds
 from servo.joint_servo import JointServo
 from servo.linalg import (
@@ -24,7 +25,6 @@ from servo.linalg import (
     saturation_scale,
     switch_sigmoid,
 )
-from servo.model_protocol import ARM_JOINTS
 
 START_8 = offset(START, base_yaw=0.15, base_x=-0.06, base_y=0.05)
 ELBOW_UPPER = 0.86  # [rad] a tightened RElbowRoll upper limit for the avoidance tests

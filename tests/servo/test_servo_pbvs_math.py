@@ -4,7 +4,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from servo.frames import exp_rot, inv, make_pose, skew, thetau
+from core.frames import exp_rot, inv, make_pose, skew, thetau
 from servo.pbvs import (
     camera_pose_error,
     hand_pose_error,

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import pepper_task.bench.servo as bench
+from core.frames import inv, pose_error
 from servo.config import TUNED_BASE_GAIN, ServoConfig, ServoDofs
-from servo.frames import inv, pose_error
 from sim.truth_source import TruthPoseSource, project
 
 

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from servo.config import (
     AdaptiveGainConfig,
     ArmRaiseConfig,

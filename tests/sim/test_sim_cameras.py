@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from perception.camera import CameraIntrinsics
-from servo.frames import inv
+from core.camera import CameraIntrinsics
+from core.frames import inv
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot
 from sim.world import World, WorldConfig

@@ -2,10 +2,10 @@
 
 import pytest
 
+from pepper_task.scripted import scripted_grasp
 from servo.kinematics import KinematicModel
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot
-from sim.scripted import scripted_grasp
 from sim.world import World, WorldConfig
 
 
@@ -27,7 +27,7 @@ def test_open_hand_does_not_lift_the_box():
     gt = GroundTruth(world)
     robot.set_hand(0.0)
     # same motion with the hand never closing: the box stays on the table
-    from sim import scripted
+    from pepper_task import scripted
 
     original = robot.set_hand
     robot.set_hand = lambda closed: original(0.0)  # type: ignore[method-assign]

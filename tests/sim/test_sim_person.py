@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
 from sim.world import World, WorldConfig
 

@@ -6,8 +6,8 @@ import math
 import mujoco
 import numpy as np
 
+from core.frames import inv
 from servo.config import DEFAULT_HEAD_POSTURE, DEFAULT_RAISE_POSTURE, GRASP_ARM_POSTURE, ServoConfig
-from servo.frames import inv
 from sim.ground_truth import GroundTruth
 from sim.world import World, WorldConfig
 

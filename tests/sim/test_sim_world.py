@@ -80,7 +80,7 @@ def test_box_and_light_randomisation_within_ranges():
 
 
 def test_absolute_start_pose_ranges_and_bad_placement_rejected():
-    from pepper_task.errors import ConfigError
+    from core.errors import ConfigError
 
     cfg = WorldConfig(robot_placement="absolute")
     for seed in range(6):

@@ -32,8 +32,8 @@ from tree_fakes import (
     make_fakes,
 )
 
+from core.errors import ConfigError
 from pepper_task.config import StageRetries, StageTimeouts, TreeConfig
-from pepper_task.errors import ConfigError
 from trees.mission import STAGES, build_mission_tree, unwired_modules
 from trees.runner import advances_per_tick
 

@@ -7,7 +7,7 @@ import pytest
 from py_trees.common import Status
 from py_trees.composites import Sequence
 
-from pepper_task.errors import ConfigError
+from core.errors import ConfigError
 from trees.recovery import Recovery, RetryEvent
 from trees.report import retries_per_stage, retry_events, statuses, timeouts_per_stage
 from trees.timeout import SimTimeout

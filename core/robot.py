@@ -20,7 +20,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from perception.camera import CameraIntrinsics
+from core.camera import CameraIntrinsics
 
 
 @dataclass(frozen=True)

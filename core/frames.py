@@ -27,7 +27,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import pinocchio as pin
+
+#: Below this angle [rad] the log's theta/sin(theta) is taken as 1 (Pinocchio's threshold,
+#: ``TaylorSeriesExpansion::precision<3>``: eps^(1/3)).
+_LOG_TAYLOR = float(np.finfo(float).eps ** (1.0 / 3.0))
+#: Below this angle [rad] exp uses its Taylor series.
+_EXP_TAYLOR = 1e-4
 
 
 def make_pose(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
@@ -56,13 +61,48 @@ def inv(aMb: np.ndarray) -> np.ndarray:
 
 
 def thetau(R: np.ndarray) -> np.ndarray:
-    """Rotation vector theta*u (3,) of a rotation matrix, theta in [0, pi]."""
-    return np.asarray(pin.log3(np.asarray(R, dtype=float)))
+    r"""Rotation vector theta*u (3,) of a rotation matrix, theta in [0, pi] (SO(3) log).
+
+    .. math:: \theta = \arccos\frac{\operatorname{tr} R - 1}{2},\qquad
+              \theta u = \frac{\theta}{2 \sin\theta}\,(R - R^T)^\vee
+
+    Near pi (theta >= pi - 0.01) the axis comes from the diagonal,
+    ``u_i^2 theta^2 = (R_ii + cos(theta - pi)) theta^2 / (1 + cos(theta - pi))``, its signs from
+    the skew part: Pinocchio's ``log3`` (Sola et al. 2018, eq. 18), which it agrees with to
+    1e-13 (tests/core/test_frames.py).
+    """
+    R = np.asarray(R, dtype=float)
+    tr = float(R[0, 0] + R[1, 1] + R[2, 2])
+    theta = 0.0 if tr >= 3.0 else math.pi if tr <= -1.0 else math.acos(0.5 * (tr - 1.0))
+    if theta >= math.pi - 1e-2:
+        cphi = math.cos(theta - math.pi)
+        beta = theta * theta / (1.0 + cphi)
+        signs = (R[2, 1] > R[1, 2], R[0, 2] > R[2, 0], R[1, 0] > R[0, 1])
+        out = np.empty(3)
+        for i, positive in enumerate(signs):
+            sq = (float(R[i, i]) + cphi) * beta
+            out[i] = (1.0 if positive else -1.0) * (math.sqrt(sq) if sq > 0.0 else 0.0)
+        return out
+    k = 0.5 * (theta / math.sin(theta) if theta > _LOG_TAYLOR else 1.0)
+    return np.array([k * (R[2, 1] - R[1, 2]), k * (R[0, 2] - R[2, 0]), k * (R[1, 0] - R[0, 1])])
 
 
 def exp_rot(w: np.ndarray) -> np.ndarray:
-    """Rotation matrix of the rotation vector ``w`` (3,)."""
-    return np.asarray(pin.exp3(np.asarray(w, dtype=float)))
+    r"""Rotation matrix of the rotation vector ``w`` (3,) (SO(3) exp, Rodrigues).
+
+    .. math:: R = I + \frac{\sin\theta}{\theta}[w]_\times
+              + \frac{1 - \cos\theta}{\theta^2}[w]_\times^2,\qquad \theta = \|w\|
+    """
+    w = np.asarray(w, dtype=float).reshape(3)
+    t2 = float(w @ w)
+    if t2 < _EXP_TAYLOR**2:
+        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
+        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    else:
+        t = math.sqrt(t2)
+        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
+    K = skew(w)
+    return np.eye(3) + a * K + b * (K @ K)
 
 
 def skew(v: np.ndarray) -> np.ndarray:

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from servo.frames import inv, make_pose
+from core.frames import inv, make_pose
 from servo.kinematics import BASE_JOINTS, RIGHT_ARM, KinematicModel
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot

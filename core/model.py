@@ -5,7 +5,7 @@ tests use a small hand-built stand-in. The controller's model is deliberately *i
 (it may be miscalibrated with respect to the simulator): that is the thesis's premise,
 the poses come from vision and only the Jacobian comes from the model.
 
-Frame names the servo uses (see :mod:`servo.frames` for the letters):
+Frame names the servo uses (see :mod:`core.frames` for the letters):
 
 ========================= ===== ==============================================
 ``CameraBottom_optical``  c     bottom camera optical frame (z forward)
@@ -18,7 +18,9 @@ Frame names the servo uses (see :mod:`servo.frames` for the letters):
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -39,6 +41,17 @@ ARM_JOINTS: tuple[str, ...] = (
 )
 #: The base's three velocity DOF: the twist (vx, vy, wz) of ``base_footprint`` in itself.
 BASE_JOINTS: tuple[str, ...] = ("base_x", "base_y", "base_yaw")
+
+
+def read_velocity_limits(mjcf_path: Path) -> dict[str, float]:
+    """``vmax_<joint>`` custom numerics of the MJCF [rad/s or m/s] by joint name."""
+    root = ET.parse(mjcf_path).getroot()
+    out: dict[str, float] = {}
+    for numeric in root.iter("numeric"):
+        name = numeric.get("name", "")
+        if name.startswith("vmax_"):
+            out[name[len("vmax_") :]] = float(numeric.get("data", "nan").split()[0])
+    return out
 
 
 @runtime_checkable

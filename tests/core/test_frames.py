@@ -1,4 +1,4 @@
-"""servo.frames: planar poses and pose interpolation."""
+"""core.frames: planar poses, pose interpolation, SO(3) log and exp."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from servo.frames import exp_rot, interpolate_pose, inv, make_pose, planar_pose, pose_error
+from core.frames import exp_rot, interpolate_pose, inv, make_pose, planar_pose, pose_error, thetau
 
 
 def test_planar_pose_is_a_rotation_about_z_and_composes_like_odometry() -> None:
@@ -34,3 +34,19 @@ def test_interpolate_pose_ends_and_midpoint() -> None:
     _, r_b = pose_error(inv(M) @ B, np.eye(4))
     assert abs(r_a - r_b) < 1e-9 and r_a > 0.1  # halfway in rotation
     np.testing.assert_allclose(M[:3, 3], 0.5 * (A[:3, 3] + B[:3, 3]), atol=1e-12)
+
+
+def test_log_and_exp_agree_with_pinocchio() -> None:
+    """core.frames' SO(3) log/exp (numpy) against Pinocchio's log3/exp3 (servo's model uses
+    Pinocchio): small, medium, near-pi and pi rotations."""
+    import pinocchio as pin
+
+    rng = np.random.default_rng(3)
+    for magnitude in (0.0, 1e-9, 1e-5, 1e-3, 0.1, 1.0, 3.0, math.pi - 0.02, math.pi - 1e-4):
+        for _ in range(200):
+            u = rng.normal(size=3)
+            w = magnitude * u / np.linalg.norm(u)
+            np.testing.assert_allclose(exp_rot(w), pin.exp3(w), rtol=0, atol=1e-14)
+            R = pin.exp3(w)
+            np.testing.assert_allclose(thetau(R), pin.log3(R), rtol=0, atol=1e-11)
+            np.testing.assert_allclose(exp_rot(thetau(R)), R, rtol=0, atol=1e-10)  # near pi

@@ -1,0 +1,18 @@
+"""The project's exception base.
+
+This module imports nothing of the project, so every package derives its own error from
+:class:`PepperTaskError` without reversing the dependency arrows (``servo.errors.ServoError``,
+``perception.errors.PerceptionError``, ``sim.errors.SimError``, ``behaviours.errors.
+BehaviourError``, ``trees.errors.TreeError``, ``pepper_task.errors.AppError``).
+:class:`ConfigError` is shared: every package validates its own configuration dataclasses.
+The CLI turns any :class:`PepperTaskError` into one clear line on stderr and exit code 2 (bad
+input, :class:`ConfigError`) or 1 (a failed run).
+"""
+
+
+class PepperTaskError(Exception):
+    """Base of every error the project raises on purpose."""
+
+
+class ConfigError(PepperTaskError, ValueError):
+    """A configuration file or option is malformed or out of range."""
