@@ -15,6 +15,7 @@ import py_trees
 from py_trees.common import Access
 
 from behaviours import keys
+from behaviours.contracts import Resettable
 from behaviours.errors import BehavioursError
 from core.robot import RobotInterface
 
@@ -128,6 +129,17 @@ def joint_map(robot: RobotInterface, names: Iterable[str]) -> dict[str, float]:
         return {}
     q = robot.joint_positions(names)
     return {name: float(v) for name, v in zip(names, q)}
+
+
+def reset_module(module: object) -> None:
+    """``module.reset()`` if it has one (:class:`~behaviours.contracts.Resettable`).
+
+    Called from a leaf's ``initialise()``: the state its module carries (a servo law's
+    continuity term, a motion's plan) starts afresh with each activation, so a retry of the
+    leaf starts clean.
+    """
+    if isinstance(module, Resettable):
+        module.reset()
 
 
 def check_contract(module: object, protocol: type, what: str) -> None:

@@ -6,7 +6,8 @@ so the perception and servo packages need not import ``behaviours``. Observation
 command attributes are declared as read-only properties, so frozen dataclasses satisfy
 them.
 
-Poses are (4, 4) numpy arrays named ``aMb`` (core/frames.py). Twists of the base are
+Every tracker is called with one verb, ``track(image, intrinsics, stamp)``. Poses are (4, 4)
+numpy arrays named ``aMb`` (core/frames.py). Twists of the base are
 (vx [m/s], vy [m/s], wz [rad/s]) in the base frame, as ``RobotInterface.set_base_velocity``.
 
 ===================== ====================================================================
@@ -21,6 +22,14 @@ contract              used by
 :class:`Motion`       PlayMotion, Search (raise arm, lift, back off, search turns)
 :class:`GraspMonitor` MonitorGrasp (stages 5, 6)
 ===================== ====================================================================
+
+State a module carries is reset in its leaf's ``initialise()``, so that a retry starts clean
+(house style; py_trees ``Retry.initialise``). The servo laws must have ``reset()`` (the
+continuity term's ``e1(0)``, ``t0`` and the convergence streak belong to one task); for the
+follow law and the motions it is optional (:class:`Resettable`): a motion restarts on
+``elapsed == 0`` anyway, and a search pattern or the open-loop planner's plan carries
+nothing across activations (``OpenLoopPlanner.plan``, behaviours/reach_open_loop.py,
+starts the move afresh).
 """
 
 from __future__ import annotations
@@ -61,10 +70,10 @@ class BoxObservation(Protocol):
 class BoxTracker(Protocol):
     """Model-based box tracker: initialises itself when the box comes into view."""
 
-    def process(
+    def track(
         self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
     ) -> BoxObservation:
-        """Process one (H, W, 3) uint8 RGB frame exposed at ``stamp`` [s]."""
+        """Track the box in one (H, W, 3) uint8 RGB frame exposed at ``stamp`` [s]."""
 
 
 class HandObservation(Protocol):
@@ -122,13 +131,10 @@ class PersonTracker(Protocol):
     """Person detector/tracker (thesis A.5: people perception on colour and depth)."""
 
     def track(
-        self,
-        image: np.ndarray,
-        intrinsics: CameraIntrinsics,
-        stamp: float,
-        depth: np.ndarray | None = None,
+        self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
     ) -> PersonObservation:
-        """Track the person in one RGB frame (and the newest (H, W) depth image [m], if any)."""
+        """Track the person at one RGB frame exposed at ``stamp`` [s] (a tracker working on
+        depth reads the robot's newest depth frame itself)."""
 
 
 class ServoOutput(Protocol):
@@ -156,8 +162,19 @@ class ServoOutput(Protocol):
 
 
 @runtime_checkable
+class Resettable(Protocol):
+    """A module with state that belongs to one activation of its leaf."""
+
+    def reset(self) -> None:
+        """Start afresh at the next step (called from the leaf's ``initialise()``)."""
+
+
+@runtime_checkable
 class BaseServoLaw(Protocol):
     """Stage 2: eye-in-hand PBVS of the base towards the saved ``cdMo`` (thesis 7.2)."""
+
+    def reset(self) -> None:
+        """A new task starts at the next step (a fresh continuity term)."""
 
     def step(self, cMo: np.ndarray) -> ServoOutput:
         """One control step from the measured box pose ``cMo`` (4, 4)."""
@@ -170,6 +187,9 @@ class HandServoLaw(Protocol):
     @property
     def joint_names(self) -> Sequence[str]:
         """Joints whose measured angles :meth:`step` needs."""
+
+    def reset(self) -> None:
+        """A new task starts at the next step (a fresh continuity term ``e1(0)``, ``t0``)."""
 
     def step(self, cMo: np.ndarray, cMh: np.ndarray, q: Mapping[str, float]) -> ServoOutput:
         """One control step from the measured box and hand poses and joint angles [rad]."""

@@ -25,10 +25,11 @@ class FollowPerson(ServoStep):
         super().__init__(
             name,
             robot,
+            law,
             reads=(keys.PERSON_STATUS, keys.PERSON_CMP),
             error_keys=(keys.FOLLOW_T, keys.FOLLOW_THETA),
         )
-        self.law = law
+        self.law: FollowLaw = law
 
     def setup(self, **kwargs: object) -> None:
         """Check that the law fits :class:`~behaviours.contracts.FollowLaw`."""

@@ -5,7 +5,13 @@ from __future__ import annotations
 import py_trees
 from py_trees.common import Status
 
-from behaviours.common import apply_command, check_contract, finite_command, joint_map
+from behaviours.common import (
+    apply_command,
+    check_contract,
+    finite_command,
+    joint_map,
+    reset_module,
+)
 from behaviours.contracts import Motion
 from core.errors import PepperTaskError
 from core.robot import RobotInterface
@@ -20,7 +26,9 @@ class PlayMotion(py_trees.behaviour.Behaviour):
 
     Status: RUNNING while the motion plays; ``on_done`` (SUCCESS by default) once it is
     done; FAILURE if it returns a non-finite command or raises a :class:`PepperTaskError`.
-    ``terminate()`` stops the robot however the leaf ends. No blackboard keys.
+    ``initialise()`` resets the motion (optional ``reset()``: a motion also plans afresh at
+    ``elapsed == 0``). ``terminate()`` stops the robot however the leaf ends. No blackboard
+    keys.
     """
 
     def __init__(
@@ -41,7 +49,8 @@ class PlayMotion(py_trees.behaviour.Behaviour):
         check_contract(self.motion, Motion, self.name)
 
     def initialise(self) -> None:
-        """Restart the motion clock at the next tick."""
+        """Restart the motion clock at the next tick; reset the motion if it has ``reset()``."""
+        reset_module(self.motion)
         self.start_time = None
 
     def done_message(self, elapsed: float) -> str:

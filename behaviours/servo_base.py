@@ -24,10 +24,11 @@ class ServoBase(ServoStep):
         super().__init__(
             name,
             robot,
+            law,
             reads=(keys.BOX_STATUS, keys.BOX_CMO),
             error_keys=(keys.BASE_SERVO_T, keys.BASE_SERVO_THETA),
         )
-        self.law = law
+        self.law: BaseServoLaw = law
 
     def setup(self, **kwargs: object) -> None:
         """Check that the law fits :class:`~behaviours.contracts.BaseServoLaw`."""

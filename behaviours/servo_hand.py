@@ -12,10 +12,12 @@ from core.robot import RobotInterface
 class ServoHand(ServoStep):
     """One step of the hand servo per tick on the tracked box and hand poses.
 
-    SUCCESS when the law converges (error inside its stop thresholds, 1 mm / 1 deg by
-    default, thesis table 7.1); RUNNING while servoing; FAILURE when the box or the hand is
-    not tracked, a pose is not finite, or the law returns a non-finite command. The robot
-    is stopped whenever the leaf ends (see :mod:`behaviours.servo_step`).
+    SUCCESS when the law converges (error inside its stop thresholds, 4 mm / 3 deg by
+    default: ``servo.config.StopConfig``, the lambda_inf = 0.07 row of thesis table 7.1);
+    RUNNING while servoing; FAILURE when the box or the hand is not tracked, a pose is not
+    finite, or the law returns a non-finite command. ``initialise()`` resets the law, so a
+    retry starts with a fresh continuity term; the robot is stopped whenever the leaf ends
+    (see :mod:`behaviours.servo_step`).
 
     Blackboard: READ ``/box/status``, ``/box/cMo``, ``/hand/status``, ``/hand/cMh``;
     WRITE ``/servo/hand/t_norm``, ``/servo/hand/theta``.
@@ -25,10 +27,11 @@ class ServoHand(ServoStep):
         super().__init__(
             name,
             robot,
+            law,
             reads=(keys.BOX_STATUS, keys.BOX_CMO, keys.HAND_STATUS, keys.HAND_CMH),
             error_keys=(keys.HAND_SERVO_T, keys.HAND_SERVO_THETA),
         )
-        self.law = law
+        self.law: HandServoLaw = law
 
     def setup(self, **kwargs: object) -> None:
         """Check that the law fits :class:`~behaviours.contracts.HandServoLaw`."""

@@ -11,6 +11,8 @@ say what to measure and which law to call; this class does the common part:
 5. SUCCESS when the law reports convergence (the robot is stopped), else apply the command
    and stay RUNNING.
 
+``initialise()`` resets the law (``law.reset()``, required by the servo contracts, optional
+for the follow law): a retried leaf starts a new task, with a fresh continuity term.
 ``terminate()`` always stops the robot, whether the leaf succeeded, failed or was
 pre-empted by a higher priority branch (status INVALID).
 """
@@ -24,7 +26,7 @@ from collections.abc import Iterable
 import py_trees
 from py_trees.common import Status
 
-from behaviours.common import apply_command, finite_command, register, write
+from behaviours.common import apply_command, finite_command, register, reset_module, write
 from behaviours.contracts import ServoOutput
 from core.errors import PepperTaskError
 from core.robot import RobotInterface
@@ -37,17 +39,20 @@ class ServoStep(py_trees.behaviour.Behaviour):
         self,
         name: str,
         robot: RobotInterface,
+        law: object,
         reads: Iterable[str],
         error_keys: tuple[str, str],
     ) -> None:
         super().__init__(name)
         self.robot = robot
+        self.law = law  # the module this leaf wraps (its contract is the subclass's)
         self.error_keys = error_keys  # (t_norm key, theta key)
         self.bb = register(self, read=reads, write=error_keys)
         self.steps = 0  # control steps since initialise()
 
     def initialise(self) -> None:
-        """Start counting control steps of this activation."""
+        """A new task: reset the law, count control steps of this activation."""
+        reset_module(self.law)
         self.steps = 0
 
     @abc.abstractmethod

@@ -52,7 +52,7 @@ class TrackBox(FrameTrackerLeaf):
 
     def _process(self, frame: CameraFrame) -> None:
         try:
-            obs = self.tracker.process(frame.image, frame.intrinsics, frame.stamp)
+            obs = self.tracker.track(frame.image, frame.intrinsics, frame.stamp)
             status, cMo, quality, reason = obs.status, obs.cMo, obs.quality, obs.reason
         except PepperTaskError as exc:
             status, cMo, quality, reason = "lost", None, 0.0, f"tracker error: {exc}"

@@ -1,4 +1,4 @@
-"""Leaf: feed the newest camera (and depth) frame to the person tracker (thesis A.5)."""
+"""Leaf: clock the person tracker with the newest camera frame (thesis A.5)."""
 
 from __future__ import annotations
 
@@ -23,9 +23,9 @@ _KEYS = (
 class TrackPerson(FrameTrackerLeaf):
     """Run the person tracker on each new frame; SUCCESS while the person is visible.
 
-    Each frame is processed once (frame counter shared on the blackboard); the newest depth
-    frame, if the robot has one, is passed along. A tick without a new frame reports the
-    last observation again.
+    Each frame is processed once (frame counter shared on the blackboard; the tracker reads
+    the robot's newest depth frame itself). A tick without a new frame reports the last
+    observation again.
 
     Status: SUCCESS "visible" with a finite ``cMp``; RUNNING before the first frame;
     FAILURE when the person is lost, the pose is not finite, the tracker raised a
@@ -49,10 +49,8 @@ class TrackPerson(FrameTrackerLeaf):
         return Status.FAILURE
 
     def _process(self, frame: CameraFrame) -> None:
-        depth_frame = self.robot.depth_frame()
-        depth = None if depth_frame is None else depth_frame.depth
         try:
-            obs = self.tracker.track(frame.image, frame.intrinsics, frame.stamp, depth)
+            obs = self.tracker.track(frame.image, frame.intrinsics, frame.stamp)
             status, cMp, reason = obs.status, obs.cMp, obs.reason
         except PepperTaskError as exc:
             status, cMp, reason = "lost", None, f"tracker error: {exc}"

@@ -7,10 +7,14 @@ Frame table
 -----------
 ===== ==============================================================
 w     world (simulation only; controllers never see it)
+odom  odometry frame: where the base odometry (x, y, yaw) started (``odomMb``)
 b     robot base (base_footprint: on the floor, x forward, z up)
 t     torso
 c     CameraBottom optical frame (z forward, x right, y down)
+ct    CameraTop optical frame
+cz    CameraDepth optical frame (the head's depth camera)
 h     hand frame: the roundel plate on the back of the right hand
+g     r_gripper: the grasp centre between the right hand's fingers and thumb
 e     RWristYaw frame (``eMh``: hand relative to the wrist, appendix A.2.1)
 o     object (the box): centre of the box, axes along its edges
 p     person

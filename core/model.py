@@ -9,11 +9,17 @@ Frame names the servo uses (see :mod:`core.frames` for the letters):
 
 ========================= ===== ==============================================
 ``CameraBottom_optical``  c     bottom camera optical frame (z forward)
+``CameraTop_optical``     ct    top camera optical frame
+``CameraDepth_optical``   cz    depth camera optical frame
 ``r_hand_markers``        h     roundel plate on the back of the right hand
+``r_gripper``             g     grasp centre between the fingers and the thumb
 ``r_wrist``               e     RWristYaw frame
 ``torso``                 t     torso
 ``base_footprint``        b     base on the floor (x forward, z up)
 ========================= ===== ==============================================
+
+:func:`model_q` and :func:`body_posture` read the measured joint angles the model needs from
+a :class:`~core.robot.RobotInterface` (perception and servo both place robot frames with them).
 """
 
 from __future__ import annotations
@@ -21,12 +27,18 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
 import numpy as np
 
+if TYPE_CHECKING:
+    from core.robot import RobotInterface
+
 CAMERA_FRAME = "CameraBottom_optical"
+TOP_CAMERA_FRAME = "CameraTop_optical"
+DEPTH_FRAME = "CameraDepth_optical"
 HAND_FRAME = "r_hand_markers"
+GRIPPER_FRAME = "r_gripper"
 WRIST_FRAME = "r_wrist"
 TORSO_FRAME = "torso"
 BASE_FRAME = "base_footprint"
@@ -41,6 +53,8 @@ ARM_JOINTS: tuple[str, ...] = (
 )
 #: The base's three velocity DOF: the twist (vx, vy, wz) of ``base_footprint`` in itself.
 BASE_JOINTS: tuple[str, ...] = ("base_x", "base_y", "base_yaw")
+#: Joints besides the arm whose angles place the cameras and the hand in the model (legs, head).
+POSTURE_JOINTS: tuple[str, ...] = ("KneePitch", "HipPitch", "HipRoll", "HeadYaw", "HeadPitch")
 
 
 def read_velocity_limits(mjcf_path: Path) -> dict[str, float]:
@@ -74,3 +88,16 @@ class KinematicModel(Protocol):
 
     def limits(self, joints: Sequence[str]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(lower, upper, vmax) per joint [rad or m, rad or m, rad/s or m/s]."""
+
+
+def body_posture(robot: RobotInterface) -> dict[str, float]:
+    """Measured leg and head angles [rad] (:data:`POSTURE_JOINTS`) by joint name."""
+    return dict(zip(POSTURE_JOINTS, (float(v) for v in robot.joint_positions(POSTURE_JOINTS))))
+
+
+def model_q(robot: RobotInterface, model: KinematicModel) -> np.ndarray:
+    """Model configuration (nq,) from the encoders of the arm, legs and head; the base at the
+    model origin (odometry unused), so ``model.frame_pose`` is a pose in the base frame."""
+    names = [*ARM_JOINTS, *POSTURE_JOINTS]
+    pos = dict(zip(names, (float(v) for v in robot.joint_positions(names))))
+    return model.q_from(pos)

@@ -21,6 +21,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from core.camera import CameraIntrinsics
+from core.frames import planar_pose
 
 
 @dataclass(frozen=True)
@@ -99,3 +100,8 @@ class RobotInterface(Protocol):
 
     def is_stopped(self) -> bool:
         """True when no joint or base velocity is being commanded."""
+
+
+def odometry_pose(robot: RobotInterface) -> np.ndarray:
+    """``odomMb`` (4, 4): the base in the odometry frame, from ``robot.base_odometry()``."""
+    return planar_pose(*(float(v) for v in robot.base_odometry()))

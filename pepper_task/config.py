@@ -1,17 +1,35 @@
 """Configuration: one TOML file into validated frozen dataclasses, one section per concern.
 
 ``load_config(path)`` reads the file with :mod:`tomllib` and builds a :class:`Config`; keys
-that are absent keep their defaults (the thesis values where it gives them, see
-``pepper_task/default.toml``, which equals the defaults). Bad input raises
-:class:`~core.errors.ConfigError` with ONE line naming the key, e.g.
-``config: tree.timeouts.base_servo: expected a number, got 'ten' (str)`` or
-``config: unknown key 'tree.tick_hz' (known: camera_timeout, ...)``.
+that are absent keep their defaults (``pepper_task/default.toml`` spells every one out and
+equals them). The sections are the packages' own plain frozen dataclasses, validated in their
+``__post_init__``, with no converter of their own:
 
-Adding a section for another concern: subclass :class:`ConfigSection` with a frozen
-dataclass of typed fields (float, int, bool, str, tuple[float, ...], dict[str, float] for
-per-joint settings keyed by joint name, or a nested section), validate in
-``__post_init__`` with :func:`require`, and add it as a field of :class:`Config`.
-:meth:`ConfigSection.from_dict` then rejects unknown keys and wrong types for it too.
+- ``[mission]``: :class:`MissionConfig`, the seed and time limit of the run;
+- ``[tree]``: :class:`trees.config.TreeConfig`, tick rate, stage timeouts and retries;
+- ``[servo]``: :class:`servo.config.ServoConfig`, the laws, with the gains the mission
+  runs; ``preset = "thesis"`` starts from the thesis's gains instead
+  (:data:`servo.config.SERVO_PRESETS`);
+- ``[motions]``: :class:`servo.motion_config.MotionsConfig`, the open-loop moves between the
+  servo stages (lift, back-off, step back, box search, hand-over postures) and the grasp;
+- ``[world]``: :class:`WorldSection`, the episode's seeded randomisation;
+- ``[delivery]``: :class:`DeliverySection`, stage 6.
+
+ONE loader, :func:`load_section`, turns a TOML table into any frozen dataclass by its type
+hints (float, int, bool, str, tuples, ``((name, value), ...)`` and ``dict[str, ...]`` from
+tables keyed by joint name, Enums, nested dataclasses). A table changes only the keys it
+names: the others keep the values of the section it is merged onto (the field's default in
+its parent, or the named preset); a table keyed by joint name (a posture) likewise changes
+only the joints it names. Bad input raises :class:`~core.errors.ConfigError` with ONE
+line naming the full key path, e.g.
+``config: tree.timeouts.base_servo: expected a number, got 'ten' (str)``,
+``config: unknown key 'tree.tick_hz' (known: camera_timeout, ...)``, and a section's own
+``__post_init__`` check ``gain_at_zero: must be finite and >= 0, got -1.0`` comes out as
+``config: servo.hand.gain.gain_at_zero: must be finite and >= 0, got -1.0``.
+
+Adding a section: a frozen dataclass of typed fields validated with
+:func:`core.errors.require` (naming the field), added as a field of :class:`Config` and to
+``default.toml`` with a comment.
 """
 
 from __future__ import annotations
@@ -20,16 +38,20 @@ import dataclasses
 import enum
 import math
 import sys
+import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
-from core.errors import ConfigError
-from servo.config import TUNED_BASE_GAIN, TUNED_HAND_GAIN, ServoConfig
+from core.errors import ConfigError, require
+from servo.config import ServoConfig, servo_preset
+from servo.handover import DeliveryConfig
+from servo.motion_config import MotionsConfig
+from trees.config import TreeConfig
 
 if TYPE_CHECKING:
     from sim.world import WorldConfig
@@ -44,132 +66,174 @@ else:  # pragma: no cover - the project's venv is 3.11+
 
 DEFAULT_TOML = Path(__file__).with_name("default.toml")
 
-S = TypeVar("S", bound="ConfigSection")
+T = TypeVar("T")
+
+#: Sections that accept a ``preset = "<name>"`` key: the named instance the table's other
+#: keys are merged onto (``[servo] preset = "thesis"``).
+PRESETS: Mapping[type, Callable[[str], object]] = {ServoConfig: servo_preset}
+
+# --------------------------------------------------------------------------------------------
+# the loader: TOML table -> frozen dataclass, by type hints
+# --------------------------------------------------------------------------------------------
 
 
-def require(condition: bool, key: str, message: str) -> None:
-    """Raise :class:`ConfigError` ``"<key>: <message>"`` unless ``condition`` holds."""
-    if not condition:
-        raise ConfigError(f"{key}: {message}")
+def _shown(value: object) -> str:
+    return f"{value!r} ({type(value).__name__})"
 
 
-def _type_name(value: object) -> str:
-    return type(value).__name__
+def _error(path: str, message: str) -> ConfigError:
+    return ConfigError(f"config: {path}: {message}")
 
 
-def _convert(value: object, hint: Any, path: str) -> object:
-    """Check ``value`` against the type ``hint`` and convert it (int -> float, list -> tuple)."""
+def _checked(make: Callable[[], T], path: str) -> T:
+    """``make()``, its ConfigError (from a ``__post_init__``) prefixed with ``path``."""
+    try:
+        return make()
+    except (ValueError, TypeError) as exc:  # ConfigError is a ValueError
+        raise ConfigError(f"config: {path}.{exc}" if path else f"config: {exc}") from None
+
+
+def load_section(cls: type[T], data: object, path: str = "", base: T | None = None) -> T:
+    """The dataclass ``cls`` from the TOML table ``data`` (at dotted ``path`` in the file).
+
+    Keys absent from ``data`` keep their value in ``base`` (default: ``cls()``; a
+    ``preset`` key, where :data:`PRESETS` allows one, names another). Unknown keys, wrong
+    types and the dataclass's own checks raise ConfigError naming the key path.
+    """
+    if not isinstance(data, Mapping):
+        raise _error(path, f"expected a table, got {_shown(data)}")
+    table = dict(data)
+    make_preset = PRESETS.get(cls)
+    known = sorted([f.name for f in dataclasses.fields(cls)] + (["preset"] if make_preset else []))
+    prefix = f"{path}." if path else ""
+    for key in table:
+        if key not in known:
+            raise ConfigError(f"config: unknown key '{prefix}{key}' (known: {', '.join(known)})")
+    if make_preset is not None and "preset" in table:
+        name = table.pop("preset")
+        if not isinstance(name, str):
+            raise _error(f"{prefix}preset", f"expected a string, got {_shown(name)}")
+        base = _checked(lambda: make_preset(name), path)
+    start: Any = base if base is not None else _checked(cls, path)
+    hints = typing.get_type_hints(cls)
+    kwargs = {
+        key: _convert(value, hints[key], f"{prefix}{key}", getattr(start, key))
+        for key, value in table.items()
+    }
+    return _checked(lambda: dataclasses.replace(start, **kwargs), path)
+
+
+#: Scalar field types: (accepted TOML types, what the message says is expected).
+_SCALARS: dict[type, tuple[tuple[type, ...], str]] = {
+    bool: ((bool,), "true or false"),
+    int: ((int,), "an integer"),
+    float: ((int, float), "a number"),
+    str: ((str,), "a string"),
+}
+
+
+def _pair_value_type(hint: Any) -> Any | None:
+    """``X`` when ``hint`` is ``tuple[tuple[str, X], ...]`` (a table keyed by name), else None."""
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) is not tuple or len(args) != 2 or args[1] is not Ellipsis:
+        return None
+    inner = typing.get_args(args[0])
+    if typing.get_origin(args[0]) is tuple and len(inner) == 2 and inner[0] is str:
+        return inner[1]
+    return None
+
+
+def _item_types(hint: Any, n: int, path: str) -> list[Any]:
+    """Element types of a ``tuple[...]`` hint for ``n`` values (homogeneous or fixed)."""
+    args = typing.get_args(hint)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return [args[0]] * n
+    if n != len(args):
+        raise _error(path, f"expected {len(args)} values, got {n}")
+    return list(args)
+
+
+def _convert(value: object, hint: Any, path: str, current: object = None) -> object:
+    """Check ``value`` against the type ``hint`` and convert it (int -> float, list -> tuple,
+    table -> dataclass merged onto ``current``)."""
+    if dataclasses.is_dataclass(hint):
+        return load_section(hint, value, path, current if isinstance(current, hint) else None)
+    if isinstance(hint, type) and issubclass(hint, enum.Enum):
+        options = [m.value for m in hint]
+        if isinstance(value, bool) or value not in options:
+            shown = ", ".join(repr(o) for o in options)
+            raise _error(path, f"expected one of {shown}, got {_shown(value)}")
+        return hint(value)
+    if hint in _SCALARS:
+        accepted, expected = _SCALARS[hint]
+        if not isinstance(value, accepted) or (hint is not bool and isinstance(value, bool)):
+            raise _error(path, f"expected {expected}, got {_shown(value)}")
+        return float(value) if hint is float else value
     origin = typing.get_origin(hint)
-    if hint is ServoConfig:
-        if not isinstance(value, Mapping):
-            raise ConfigError(
-                f"config: {path}: expected a table, got {value!r} ({_type_name(value)})"
-            )
-        merged = _deep_merge(_to_plain(mission_servo_defaults()), value)  # type: ignore[arg-type]
-        try:
-            return ServoConfig.from_mapping(merged)
-        except ConfigError as exc:
-            raise ConfigError(f"config: {exc}") from None
-    if isinstance(hint, type) and issubclass(hint, ConfigSection):
-        if not isinstance(value, Mapping):
-            raise ConfigError(
-                f"config: {path}: expected a table, got {value!r} ({_type_name(value)})"
-            )
-        return hint.from_dict(value, path)
-    if hint is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(
-                f"config: {path}: expected true or false, got {value!r} ({_type_name(value)})"
-            )
-        return value
-    if hint is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(
-                f"config: {path}: expected an integer, got {value!r} ({_type_name(value)})"
-            )
-        return value
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(
-                f"config: {path}: expected a number, got {value!r} ({_type_name(value)})"
-            )
-        return float(value)
-    if hint is str:
-        if not isinstance(value, str):
-            raise ConfigError(
-                f"config: {path}: expected a string, got {value!r} ({_type_name(value)})"
-            )
-        return value
-    if origin is tuple:
-        args = typing.get_args(hint)
-        if not isinstance(value, (list, tuple)):
-            raise ConfigError(
-                f"config: {path}: expected an array, got {value!r} ({_type_name(value)})"
-            )
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(f"config: {path}: expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if origin in (dict, Mapping):
-        _key_type, value_type = typing.get_args(hint)
-        if not isinstance(value, Mapping):
-            raise ConfigError(
-                f"config: {path}: expected a table, got {value!r} ({_type_name(value)})"
-            )
-        return {str(k): _convert(v, value_type, f"{path}.{k}") for k, v in value.items()}
-    raise ConfigError(f"config: {path}: unsupported field type {hint!r}")
+    if origin in (typing.Union, types.UnionType):
+        options = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(options) == 1:  # X | None: TOML has no null, the value is an X
+            return _convert(value, options[0], path, current)
+    elif origin is tuple and _pair_value_type(hint) is not None:
+        merged = _convert_named(value, _pair_value_type(hint), path, dict(current or ()))
+        return tuple(merged.items())
+    elif origin is tuple:
+        return _convert_tuple(value, hint, path)
+    elif origin in (dict, Mapping):
+        return _convert_named(value, typing.get_args(hint)[1], path, dict(current or {}))
+    raise _error(path, f"unsupported field type {hint!r}")
 
 
-def _to_plain(value: object) -> object:
-    if isinstance(value, ConfigSection):
-        return value.to_dict()
+def _convert_named(
+    value: object, value_type: Any, path: str, current: dict[str, object]
+) -> dict[str, object]:
+    """A table keyed by name (e.g. a posture by joint name) merged onto ``current``: the
+    names it gives are set (in the order of ``current``, new names last), the others kept."""
+    if not isinstance(value, Mapping):
+        raise _error(path, f"expected a table keyed by name, got {_shown(value)}")
+    return {**current, **{str(k): _convert(v, value_type, f"{path}.{k}") for k, v in value.items()}}
+
+
+def _convert_tuple(value: object, hint: Any, path: str) -> tuple[object, ...]:
+    if not isinstance(value, (list, tuple)):
+        raise _error(path, f"expected an array, got {_shown(value)}")
+    item_types = _item_types(hint, len(value), path)
+    return tuple(_convert(v, t, f"{path}[{i}]") for i, (v, t) in enumerate(zip(value, item_types)))
+
+
+def to_plain(section: object) -> dict[str, object]:
+    """The dataclass ``section`` as plain TOML-able data that :func:`load_section` turns back
+    into it (tables, arrays, numbers, strings, booleans)."""
+    hints = typing.get_type_hints(type(section))
+    return {
+        f.name: _plain(getattr(section, f.name), hints[f.name]) for f in dataclasses.fields(section)
+    }
+
+
+def _plain(value: object, hint: Any) -> object:
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        return {f.name: _to_plain(getattr(value, f.name)) for f in dataclasses.fields(value)}
+        return to_plain(value)
     if isinstance(value, enum.Enum):
         return value.value
-    if (
-        isinstance(value, tuple)
-        and value
-        and all(isinstance(v, tuple) and len(v) == 2 and isinstance(v[0], str) for v in value)
-    ):
-        return {k: _to_plain(v) for k, v in value}  # (name, value) pairs: a table
     if isinstance(value, tuple):
-        return [_to_plain(v) for v in value]
+        pair_type = _pair_value_type(hint)
+        if pair_type is not None:
+            return {k: _plain(v, pair_type) for k, v in value}
+        args = typing.get_args(hint)
+        item_types = [args[0]] * len(value) if args[-1:] == (Ellipsis,) else list(args)
+        return [_plain(v, t) for v, t in zip(value, item_types or [Any] * len(value))]
     if isinstance(value, Mapping):
-        return {k: _to_plain(v) for k, v in value.items()}
+        value_type = (typing.get_args(hint) or (Any, Any))[1]
+        return {str(k): _plain(v, value_type) for k, v in value.items()}
     return value
 
 
-class ConfigSection:
-    """Mixin of the configuration dataclasses: strict construction from a TOML table."""
-
-    @classmethod
-    def from_dict(cls: type[S], data: Mapping[str, object], path: str = "") -> S:
-        """Build the section from ``data``; unknown keys and wrong types raise ConfigError.
-
-        ``path`` is the dotted name of this section in the file (for the messages).
-        """
-        hints = typing.get_type_hints(cls)
-        names = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
-        prefix = f"{path}." if path else ""
-        for key in data:
-            if key not in names:
-                raise ConfigError(
-                    f"config: unknown key '{prefix}{key}' (known: {', '.join(sorted(names))})"
-                )
-        kwargs = {key: _convert(value, hints[key], f"{prefix}{key}") for key, value in data.items()}
-        try:
-            return cls(**kwargs)
-        except ConfigError as exc:
-            raise ConfigError(f"config: {prefix}{exc}") from None
+class PlainData:
+    """Mixin of the app's sections: :meth:`to_dict` (plain data, e.g. for a report)."""
 
     def to_dict(self) -> dict[str, object]:
-        """Plain dict (tables, arrays, numbers) that :meth:`from_dict` turns back into self."""
-        return {
-            f.name: _to_plain(getattr(self, f.name))
-            for f in dataclasses.fields(self)  # type: ignore[arg-type]
-        }
+        """Plain dict (tables, arrays, numbers) that :func:`load_section` turns back into self."""
+        return to_plain(self)
 
 
 def _positive(value: float) -> bool:
@@ -182,7 +246,7 @@ def _positive(value: float) -> bool:
 
 
 @dataclass(frozen=True)
-class MissionConfig(ConfigSection):
+class MissionConfig(PlainData):
     """The whole run."""
 
     seed: int = 0  # seed of the numpy Generator of the run
@@ -191,115 +255,6 @@ class MissionConfig(ConfigSection):
     def __post_init__(self) -> None:
         require(self.seed >= 0, "seed", f"must be >= 0, got {self.seed}")
         require(_positive(self.max_time), "max_time", f"must be > 0, got {self.max_time}")
-
-
-# --------------------------------------------------------------------------------------------
-# tree
-# --------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class StageTimeouts(ConfigSection):
-    """Simulation-time budget of each stage [s] (includes the stage's own recoveries).
-
-    The thesis measures 27 s for the base servo from 50 cm (section 7.2) and 17 to 30 s
-    for the arm servo (table 7.1); the budgets leave about twice that.
-    """
-
-    init_tracker: float = 60.0  # stage 1: find the box, initialise the tracker
-    base_servo: float = 90.0  # stage 2 (thesis: 27 s from 50 cm, section 7.2)
-    raise_arm: float = 20.0  # stage 3: open-loop arm raise
-    hand_servo: float = 40.0  # stage 4 (thesis: 17-33 s, tables 7.1 and 8.1)
-    close_and_lift: float = 20.0  # stage 5
-    deliver: float = 180.0  # stage 6: find and follow the person, hand over
-    reinit_tracker: float = 10.0  # re-initialising the box tracker inside stage 4
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            require(_positive(value), f.name, f"must be > 0 s, got {value}")
-
-
-@dataclass(frozen=True)
-class StageRetries(ConfigSection):
-    """Bounded recoveries: how many times a stage may recover and try again."""
-
-    base_servo: int = 3  # box lost during the base servo: stop, re-initialise, resume
-    hand_servo: int = 3  # box or markers lost during the hand servo
-    grasp: int = 2  # grasp failed or box dropped: open, back off, servo again
-    follow: int = 3  # person lost: search again
-
-    def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            require(value >= 0, f.name, f"must be >= 0, got {value}")
-
-
-@dataclass(frozen=True)
-class TreeConfig(ConfigSection):
-    """The behaviour tree: tick rate, stage timeouts, retries."""
-
-    tick_rate_hz: float = 20.0  # thesis 7.2: "each iteration is done at 20Hz"
-    camera_timeout: float = 1.0  # [s] a tracker whose newest frame is older fails
-    hand_settle_time: float = 1.0  # [s] wait after an open/close command (no tactile feedback)
-    # Stage 6 vision grasp watch, off: while following, the head looks at the person and the
-    # hand's roundels are out of the bottom camera's view (pepper-task run, seed 2: lost in
-    # 109 of 123 follow ticks, not one box/hand pose pair compared), so it checks nothing and
-    # the hand tracker's full threshold sweep on every frame slows the run.
-    watch_grasp_while_delivering: bool = False
-    timeouts: StageTimeouts = field(default_factory=StageTimeouts)
-    retries: StageRetries = field(default_factory=StageRetries)
-
-    def __post_init__(self) -> None:
-        require(
-            _positive(self.tick_rate_hz), "tick_rate_hz", f"must be > 0, got {self.tick_rate_hz}"
-        )
-        require(
-            _positive(self.camera_timeout),
-            "camera_timeout",
-            f"must be > 0 s, got {self.camera_timeout}",
-        )
-        require(
-            math.isfinite(self.hand_settle_time) and self.hand_settle_time >= 0.0,
-            "hand_settle_time",
-            f"must be >= 0 s, got {self.hand_settle_time}",
-        )
-
-    @property
-    def tick_period(self) -> float:
-        """Period of one tick [s]."""
-        return 1.0 / self.tick_rate_hz
-
-
-# --------------------------------------------------------------------------------------------
-# servo: servo.config.ServoConfig, with the gains tuned in the MuJoCo world
-# --------------------------------------------------------------------------------------------
-
-
-def mission_servo_defaults() -> ServoConfig:
-    """The mission's servo configuration: :class:`servo.config.ServoConfig` with the gains
-    measured by ``pepper-task bench servo`` in the MuJoCo world (``TUNED_HAND_GAIN``,
-    ``TUNED_BASE_GAIN``): the thesis's gains (sections 3.1 and 7.2) need 30 s and more for
-    the arm (table 7.1) and ~150 s for the base from 0.5 m.
-    """
-    base = ServoConfig()
-    return dataclasses.replace(
-        base,
-        hand=dataclasses.replace(base.hand, gain=TUNED_HAND_GAIN),
-        base=dataclasses.replace(base.base, gain=TUNED_BASE_GAIN),
-    )
-
-
-def _deep_merge(base: Mapping[str, object], over: Mapping[str, object]) -> dict[str, object]:
-    """``base`` with the keys of ``over`` replaced, tables merged recursively."""
-    out: dict[str, object] = dict(base)
-    for key, value in over.items():
-        old = out.get(key)
-        if isinstance(old, Mapping) and isinstance(value, Mapping):
-            out[key] = _deep_merge(old, value)
-        else:
-            out[key] = value
-    return out
 
 
 # --------------------------------------------------------------------------------------------
@@ -322,7 +277,7 @@ def _range_ok(value: tuple[float, float]) -> bool:
 
 
 @dataclass(frozen=True)
-class WorldSection(ConfigSection):
+class WorldSection(PlainData):
     """Randomisation of the episode, mapped onto :class:`sim.world.WorldConfig`.
 
     The box is drawn on the table (ranges relative to the table centre, as
@@ -391,7 +346,7 @@ class WorldSection(ConfigSection):
         """The :class:`sim.world.WorldConfig` of episode ``seed`` (box, light, person, and
         the robot's start pose relative to the box where ``WorldConfig`` draws it; else
         :meth:`robot_start` places the robot once the box is placed,
-        :func:`pepper_task.run_cmd.make_world`)."""
+        :func:`pepper_task.mission.make_world`)."""
         from sim.person import YieldConfig
         from sim.world import WorldConfig
 
@@ -446,16 +401,21 @@ class WorldSection(ConfigSection):
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
-class DeliverySection(ConfigSection):
-    """Stage 6 of the mission: the settings of :class:`pepper_task.delivery.DeliveryConfig`
-    a run may change (the follow servo keeps thesis A.5's Z* = 1.2 m)."""
+#: Defaults of the stage-6 settings: :class:`servo.handover.DeliveryConfig`'s own, written
+#: there once.
+_DELIVERY = DeliveryConfig()
 
-    handover_distance_m: float = 0.75  # [m] base to person for the hand-over (arm ~0.45 m)
-    coast_s: float = 1.5  # [s] a person missed this long still counts as "visible"
-    gaze_max_yaw: float = 0.7  # [rad] |HeadYaw| while looking at the person
-    search_wz_rps: float = 0.4  # [rad/s] turn in place while nobody is seen
-    search_turns: float = 2.0  # full turns before the person search is exhausted
+
+@dataclass(frozen=True)
+class DeliverySection(PlainData):
+    """Stage 6 of the mission: the settings of :class:`servo.handover.DeliveryConfig` a run
+    may change (the follow servo keeps thesis A.5's Z* = 1.2 m), with its defaults."""
+
+    handover_distance_m: float = _DELIVERY.handover_distance_m  # [m] base to person, hand-over
+    coast_s: float = _DELIVERY.coast_s  # [s] a person missed this long still counts as "visible"
+    gaze_max_yaw: float = _DELIVERY.gaze_max_yaw  # [rad] |HeadYaw| while looking at the person
+    search_wz_rps: float = _DELIVERY.search_wz_rps  # [rad/s] turn in place while nobody is seen
+    search_turns: float = _DELIVERY.search_turns  # full turns before the person search ends
 
     def __post_init__(self) -> None:
         for name in ("handover_distance_m", "search_wz_rps", "search_turns"):
@@ -472,12 +432,11 @@ class DeliverySection(ConfigSection):
             f"must be in [0, 2] rad, got {self.gaze_max_yaw}",
         )
 
-    def delivery_config(self) -> Any:
-        """The :class:`pepper_task.delivery.DeliveryConfig` of these settings."""
-        from pepper_task.delivery import DeliveryConfig
-
+    def delivery_config(self) -> DeliveryConfig:
+        """The :class:`servo.handover.DeliveryConfig` of these settings."""
         try:
-            return DeliveryConfig(
+            return dataclasses.replace(
+                _DELIVERY,
                 handover_distance_m=self.handover_distance_m,
                 coast_s=self.coast_s,
                 gaze_max_yaw=self.gaze_max_yaw,
@@ -494,14 +453,20 @@ class DeliverySection(ConfigSection):
 
 
 @dataclass(frozen=True)
-class Config(ConfigSection):
+class Config(PlainData):
     """The whole configuration file."""
 
     mission: MissionConfig = field(default_factory=MissionConfig)
     tree: TreeConfig = field(default_factory=TreeConfig)
-    servo: ServoConfig = field(default_factory=mission_servo_defaults)
+    servo: ServoConfig = field(default_factory=ServoConfig)
+    motions: MotionsConfig = field(default_factory=MotionsConfig)
     world: WorldSection = field(default_factory=WorldSection)
     delivery: DeliverySection = field(default_factory=DeliverySection)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, object]) -> Config:
+        """Build from a parsed TOML document (see :func:`load_section`)."""
+        return load_section(cls, data)
 
 
 def parse_config(text: str, source: str = "<string>") -> Config:

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from trees.stages import STAGES
+
 ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw")
 # stage label -> (series prefix of its task error, title)
 SERVO_STAGES = {
@@ -22,7 +24,7 @@ SERVO_STAGES = {
 }
 
 
-def write_plots(out: Path, recorder: Any, stage_nodes: Any) -> list[str]:
+def write_plots(out: Path, recorder: Any) -> list[str]:
     """Write ``plot_<stage>.png`` for each servo stage that ran and ``plot_mission.png``."""
     import matplotlib
 
@@ -67,7 +69,7 @@ def write_plots(out: Path, recorder: Any, stage_nodes: Any) -> list[str]:
         plt.close(fig)
         written.append(path.name)
     fig, ax = plt.subplots(figsize=(8, 3))
-    labels = [s for s, _ in stage_nodes]
+    labels = list(STAGES)
     idx = np.array([labels.index(s) if s in labels else -1 for s in stage])
     ax.step(t, idx, where="post")
     ax.set_yticks(range(len(labels)), labels)

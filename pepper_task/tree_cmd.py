@@ -1,63 +1,91 @@
-"""``pepper-task tree``: draw the mission tree (dot, svg, png, text) without running it."""
+"""``pepper-task tree``: draw the mission tree (txt, dot, svg, png) without running it.
+
+The tree is the very one ``pepper-task run`` executes for the same configuration, seed and
+method: the same wiring builds it (:func:`pepper_task.mission.build_setup`, which makes the
+seeded world and the controller's modules but ticks nothing), and the same
+:func:`write_tree_files` writes ``tree.{txt,dot,svg,png}`` (svg and png need graphviz's
+``dot``).
+"""
 
 from __future__ import annotations
 
 import argparse
 import shutil
+import subprocess
 from pathlib import Path
 
 import py_trees
 
 from pepper_task.config import load_config
 from pepper_task.errors import AppError
-from trees.mission import build_mission_tree, unwired_modules
+from trees.stages import METHODS
 
-HELP = "draw the mission behaviour tree (dot, svg, png, ascii txt) without running it"
+HELP = (
+    "draw the mission behaviour tree (txt, dot, svg, png) that `run` executes, without running it"
+)
 
-NAME = "mission_tree"  # file stem of the outputs
+NAME = "tree"  # file stem of the outputs, the same in a run's folder
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--out DIR`` (default out/tree) and ``--config FILE``."""
+    """``--out DIR`` (default out/tree), ``--config FILE``, ``--seed N``, ``--method M``."""
     parser.add_argument(
         "--out", type=Path, default=Path("out/tree"), help="output directory (default: out/tree)"
     )
     parser.add_argument(
         "--config", type=Path, default=None, help="TOML configuration (default: the defaults)"
     )
+    parser.add_argument("--seed", type=int, default=None, help="episode seed (default: config)")
+    parser.add_argument(
+        "--method", choices=METHODS, default="pbvs6", help="hand stage method (as for run)"
+    )
 
 
-def write_tree(out: Path, config_path: Path | None = None) -> dict[str, Path]:
-    """Write the tree's files into ``out``; returns them by extension (svg/png need ``dot``)."""
+def write_tree_files(root: py_trees.behaviour.Behaviour, out: Path) -> dict[str, Path]:
+    """Write ``tree.txt`` and ``tree.dot`` (and ``tree.svg``/``tree.png`` when graphviz's
+    ``dot`` is installed) into ``out``; returns them by extension."""
+    written = {"txt": out / f"{NAME}.txt", "dot": out / f"{NAME}.dot"}
+    text = py_trees.display.ascii_tree(root, show_status=False)
+    written["txt"].write_text(text.rstrip("\n") + "\n", encoding="utf-8")
+    written["dot"].write_text(py_trees.display.dot_tree(root).to_string(), encoding="utf-8")
+    if shutil.which("dot") is not None:
+        for ext in ("svg", "png"):
+            path = out / f"{NAME}.{ext}"
+            cmd = ["dot", f"-T{ext}", str(written["dot"]), "-o", str(path)]
+            if subprocess.run(cmd, check=False, capture_output=True).returncode == 0:
+                written[ext] = path
+    return written
+
+
+GRAPHVIZ_MISSING = (
+    "svg/png not written: graphviz's 'dot' is not installed "
+    "(apt-get install graphviz, or `make setup` as root)"
+)
+
+
+def write_tree(
+    out: Path, config_path: Path | None = None, seed: int | None = None, method: str = "pbvs6"
+) -> dict[str, Path]:
+    """Build the run's tree for ``config_path``/``seed``/``method`` and write its files."""
+    from pepper_task.mission import build_setup
+
     config = load_config(config_path)
-    root = build_mission_tree(unwired_modules(), config.tree, clock=lambda: 0.0)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise AppError(f"cannot create output directory {out}: {exc.strerror}") from None
-    graph = py_trees.display.dot_tree(root)
-    written: dict[str, Path] = {}
-    text = py_trees.display.ascii_tree(root, show_status=False)
-    written["txt"] = out / f"{NAME}.txt"
-    written["txt"].write_text(text.rstrip("\n") + "\n", encoding="utf-8")
-    written["dot"] = out / f"{NAME}.dot"
-    written["dot"].write_text(graph.to_string(), encoding="utf-8")
-    if shutil.which("dot") is not None:
-        for ext in ("svg", "png"):
-            path = out / f"{NAME}.{ext}"
-            graph.write(str(path), format=ext)
-            written[ext] = path
-    return written
+    setup = build_setup(config, config.mission.seed if seed is None else seed, method)
+    try:
+        return write_tree_files(setup.root, out)
+    finally:
+        setup.world.close()
 
 
 def main(args: argparse.Namespace) -> int:
     """Write the files and list them; one line if svg/png could not be made."""
-    written = write_tree(args.out, args.config)
+    written = write_tree(args.out, args.config, args.seed, args.method)
     for path in written.values():
         print(f"wrote {path}")
     if "svg" not in written:
-        print(
-            "svg/png not written: graphviz's 'dot' is not installed "
-            "(apt-get install graphviz, or `make setup` as root)"
-        )
+        print(GRAPHVIZ_MISSING)
     return 0

@@ -50,7 +50,7 @@ def _in_view(cM: np.ndarray, K: CameraIntrinsics, margin: float = 5.0) -> bool:
 
 
 class TruthBoxTracker:
-    """``process`` returning the true cMo when the box is in view (test mode).
+    """``track`` returning the true cMo when the box is in view (test mode); keeps ``last``.
 
     ``camera``: the frame letter of :class:`sim.ground_truth.GroundTruth` whose images are
     processed, ``"c"`` (CameraBottom, the default) or ``"c_top"`` (CameraTop).
@@ -59,25 +59,32 @@ class TruthBoxTracker:
     def __init__(self, truth: GroundTruth, camera: str = "c") -> None:
         self.truth = truth
         self.camera = camera
+        self.last: TruthBoxObservation | None = None
 
-    def process(
+    def track(
         self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
     ) -> TruthBoxObservation:
         """The true box pose in the camera."""
         cMo = self.truth.relative(self.camera, "o")
         if not _in_view(cMo, intrinsics):
-            return TruthBoxObservation("not_in_view", None, 0.0, "box outside the image", stamp)
-        return TruthBoxObservation("tracking", cMo, 1.0, "", stamp)
+            self.last = TruthBoxObservation(
+                "not_in_view", None, 0.0, "box outside the image", stamp
+            )
+        else:
+            self.last = TruthBoxObservation("tracking", cMo, 1.0, "", stamp)
+        return self.last
 
     def reset(self) -> None:
         """Nothing to forget."""
 
 
 class TruthHandTracker:
-    """``track`` returning the true cMh when the plate is in view and faces the camera."""
+    """``track`` returning the true cMh when the plate is in view and faces the camera;
+    keeps ``last``."""
 
     def __init__(self, truth: GroundTruth) -> None:
         self.truth = truth
+        self.last: TruthHandObservation | None = None
 
     def track(
         self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
@@ -86,8 +93,12 @@ class TruthHandTracker:
         cMh = self.truth.cMh
         facing = float(cMh[:3, 2] @ (-cMh[:3, 3] / np.linalg.norm(cMh[:3, 3]))) > 0.2
         if not (_in_view(cMh, intrinsics) and facing):
-            return TruthHandObservation("lost", None, "hand out of view", 0, float("nan"), stamp)
-        return TruthHandObservation("tracking", cMh, "", 4, 0.0, stamp)
+            self.last = TruthHandObservation(
+                "lost", None, "hand out of view", 0, float("nan"), stamp
+            )
+        else:
+            self.last = TruthHandObservation("tracking", cMh, "", 4, 0.0, stamp)
+        return self.last
 
     def reset(self) -> None:
         """Nothing to forget."""

@@ -51,7 +51,7 @@ import numpy as np
 
 from core.camera import CameraIntrinsics
 from core.errors import ConfigError
-from perception.box_model import BoxModel
+from perception.box_model import BoxModel, Face
 from perception.vvs import TUKEY_C, apply_twist
 
 
@@ -103,6 +103,38 @@ class Linearisation:
     J: np.ndarray | None  # (N, 6) dr/dv [grey levels per (m, rad)] for cMo <- exp(v)^-1 cMo
     A: np.ndarray  # (N, 2F) photometric basis of the faces present
     y: np.ndarray  # (N,) [grey levels] the blurred image I_sigma at the used pixels
+
+
+def _edge_ramps(
+    q: np.ndarray, us: np.ndarray, vs: np.ndarray
+) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Coverage ramps ``clip(1/2 + d_i, 0, 1)`` (h, w) of the projected quadrilateral ``q``
+    (4, 2) [px] over the pixel grid ``us`` (1, w), ``vs`` (h, 1), and the unit edge normals
+    ``n_i`` (pointing inwards; ``d_i`` the signed distance to edge i)."""
+    centre = q.mean(axis=0)
+    ramps, normals = [], []
+    for i in range(4):
+        e = q[(i + 1) % 4] - q[i]
+        nrm = np.array([-e[1], e[0]]) / max(float(np.linalg.norm(e)), 1e-9)
+        if nrm @ (centre - q[i]) < 0:
+            nrm = -nrm
+        d = nrm[0] * (us - q[i, 0]) + nrm[1] * (vs - q[i, 1])  # (h, w) [px]
+        ramps.append(np.clip(0.5 + d, 0.0, 1.0).astype(np.float32))
+        normals.append(nrm)
+    return ramps, normals
+
+
+def _cell_coordinates(
+    f: Face, R: np.ndarray, t: np.ndarray, Z: np.ndarray, xs: np.ndarray, ys: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(h, w) cell coordinates ``(s, t)`` of the face ``f`` hit at depth ``Z`` by each ray:
+    ``s = Z (ray . R c_s) / |c_s|^2 + const`` (likewise t)."""
+    coords = []
+    for axis in (f.cell_s, f.cell_t):
+        a = R @ axis / float(axis @ axis)
+        c0 = -(t @ a) - float(f.cell_origin @ axis) / float(axis @ axis)
+        coords.append(Z * (xs * a[0] + ys * a[1] + a[2]) + c0)
+    return coords[0], coords[1]
 
 
 @dataclass
@@ -244,38 +276,17 @@ class PhotometricAligner:
             cX = self.model.points[list(f.corners)] @ R.T + t
             if np.any(cX[:, 2] <= 1e-3):
                 continue
-            q = K.project(cX)  # (4, 2) [px]
-            centre = q.mean(axis=0)
-            ramps, normals = [], []
-            for i in range(4):
-                e = q[(i + 1) % 4] - q[i]
-                nrm = np.array([-e[1], e[0]]) / max(float(np.linalg.norm(e)), 1e-9)
-                if nrm @ (centre - q[i]) < 0:
-                    nrm = -nrm
-                d = nrm[0] * (us - q[i, 0]) + nrm[1] * (vs - q[i, 1])  # (h, w) [px]
-                ramps.append(np.clip(0.5 + d, 0.0, 1.0).astype(np.float32))
-                normals.append(nrm)
+            ramps, normals = _edge_ramps(K.project(cX), us, vs)
             cov = ramps[0] * ramps[1] * ramps[2] * ramps[3]
-            nc = R @ self._normal[k]
-            ec = self._e[k] + nc @ t
-            den = xs * nc[0] + ys * nc[1] + nc[2]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                Z = np.where(den < -1e-9, ec / den, -1.0)
+            Z = self._face_depth(int(k), R, t, xs, ys)
             cov[Z <= 0] = 0.0
             if not np.any(cov > 0):
                 continue
-            coords = []
-            for axis in (f.cell_s, f.cell_t):
-                a = R @ axis / float(axis @ axis)
-                c0 = -(t @ a) - float(f.cell_origin @ axis) / float(axis @ axis)
-                coords.append(Z * (xs * a[0] + ys * a[1] + a[2]) + c0)
-            s, tt = coords
-            sig = (
-                cfg.texel_blur * self._footprint(int(k), cMo, K)
-                if texel_sigma is None
-                else float(texel_sigma[k])
-            )
-            cell = self._cell(int(k), sig)
+            s, tt = _cell_coordinates(f, R, t, Z, xs, ys)
+            if texel_sigma is None:
+                cell = self._cell(int(k), cfg.texel_blur * self._footprint(int(k), cMo, K))
+            else:
+                cell = self._cell(int(k), float(texel_sigma[k]))
             mx = np.clip(s * n - 0.5, -1.0, n).astype(np.float32)
             my = np.clip(tt * n - 0.5, -1.0, n).astype(np.float32)
             val = cv2.remap(cell, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
@@ -291,6 +302,17 @@ class PhotometricAligner:
             layers.append(val)
         face[best < 0.5] = -1
         return _Render(x0, y0, face, depth, present, coverage, layers, grads)
+
+    def _face_depth(
+        self, k: int, R: np.ndarray, t: np.ndarray, xs: np.ndarray, ys: np.ndarray
+    ) -> np.ndarray:
+        """(h, w) depth Z [m] of face ``k``'s plane along each pixel's ray ``(x, y, 1)``,
+        ``Z = e_c / (n_c . (x, y, 1))``; -1 where the ray does not meet its front side."""
+        nc = R @ self._normal[k]
+        ec = self._e[k] + nc @ t
+        den = xs * nc[0] + ys * nc[1] + nc[2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(den < -1e-9, ec / den, -1.0)
 
     def _gradients(
         self,

@@ -125,7 +125,10 @@ class _Fit:
 
 
 class BoxTracker:
-    """Markerless box tracker: ``process`` each frame; it (re)initialises itself."""
+    """Markerless box tracker: ``track`` each frame; it (re)initialises itself.
+
+    ``last`` is the newest observation (kept across :meth:`reset`, for the run's video).
+    """
 
     def __init__(self, model: BoxModel | None = None, config: BoxTrackerConfig | None = None):
         self.model = model or BoxModel.load(DEFAULT_MODEL)
@@ -133,6 +136,7 @@ class BoxTracker:
         self.detector = BoxDetector(self.model, self.config.detector)
         self.klt = KltTracker(self.model, self.config.klt)
         self.photometric = PhotometricAligner(self.model, self.config.photometric)
+        self.last: BoxObservation | None = None
         self.reset()
 
     def reset(self) -> None:
@@ -304,10 +308,16 @@ class BoxTracker:
             self.klt.seed(np.clip(grey, 0, 255).astype(np.uint8), fit.cMo, K)
         return self._observation("initialising", f"{why}; detected and refined", fit, stamp)
 
-    def process(
+    def track(
         self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
     ) -> BoxObservation:
         """Track (or find) the box in one RGB uint8 image exposed at ``stamp`` [s]."""
+        self.last = self._track(image, intrinsics, stamp)
+        return self.last
+
+    def _track(
+        self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float
+    ) -> BoxObservation:
         cfg = self.config
         K = intrinsics
         grey = self._grey(image)

@@ -21,7 +21,6 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import cv2
 import numpy as np
@@ -127,12 +126,6 @@ class HandObservation:
         return self.status == TRACKING
 
 
-class _FrameLike(Protocol):
-    image: np.ndarray
-    stamp: float
-    intrinsics: CameraIntrinsics
-
-
 def _check_image(image: object, intrinsics: CameraIntrinsics) -> tuple[np.ndarray | None, str]:
     """(grey image, "") or (None, reason) for anything that is not a usable camera image."""
     if image is None:
@@ -164,7 +157,11 @@ def _check_image(image: object, intrinsics: CameraIntrinsics) -> tuple[np.ndarra
 
 
 class HandTracker:
-    """Track the hand plate's roundels and estimate ``cMh`` (see the module docstring)."""
+    """Track the hand plate's roundels and estimate ``cMh`` (see the module docstring).
+
+    ``track`` each frame; ``last`` is the newest observation (kept across :meth:`reset`, for
+    the run's video).
+    """
 
     def __init__(
         self, intrinsics: CameraIntrinsics | None = None, config: HandTrackerConfig | None = None
@@ -177,6 +174,7 @@ class HandTracker:
         lay = self.config.layout
         self._points = np.vstack([lay.points_h().T, np.ones(n)])  # (4, N) homogeneous [m]
         self._set_camera(self.intrinsics)
+        self.last: HandObservation | None = None
         self.reset()
 
     def _set_camera(self, cam: CameraIntrinsics) -> None:
@@ -200,17 +198,19 @@ class HandTracker:
         return self._cMh is not None
 
     # ------------------------------------------------------------------------------------------
-    def update_frame(self, frame: _FrameLike) -> HandObservation:
-        """:meth:`update` on a camera frame (``image``, ``intrinsics``, ``stamp``)."""
-        return self.update(frame.image, frame.intrinsics, frame.stamp)
-
-    def update(
+    def track(
         self,
         image: np.ndarray,
         intrinsics: CameraIntrinsics | None = None,
         stamp: float = float("nan"),
     ) -> HandObservation:
         """Process one (H, W, 3) uint8 RGB image; never raises for bad image content."""
+        self.last = self._locate(image, intrinsics, stamp)
+        return self.last
+
+    def _locate(
+        self, image: np.ndarray, intrinsics: CameraIntrinsics | None, stamp: float
+    ) -> HandObservation:
         cam = intrinsics or self.intrinsics
         if cam != self.intrinsics:
             self._set_camera(cam)

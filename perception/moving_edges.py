@@ -111,26 +111,25 @@ def _empty(n_expected: int, n_lines: int, contrast: dict) -> EdgeSites:
     )
 
 
-def track_lines(
-    grey: np.ndarray,
-    cMo: np.ndarray,
-    lines: list[ModelLine],
-    K: CameraIntrinsics,
-    config: MovingEdgeConfig | None = None,
-    expected_contrast: dict | None = None,
-    search_range: int | None = None,
-) -> EdgeSites:
-    """Search every line's sites along its normal in ``grey`` (float32), from pose ``cMo``."""
-    cfg = config or MovingEdgeConfig()
-    R_ = cfg.range if search_range is None else int(search_range)
-    half = cfg.mask_size // 2
-    H, W = grey.shape
-    margin = R_ + half + 2
+@dataclass(frozen=True)
+class _Projection:
+    """The model lines projected from ``cMo``: image segments, their normals, what to track."""
+
+    P0: np.ndarray  # (L, 3) [m] first end of each line (in o)
+    P1: np.ndarray  # (L, 3) [m] second end
+    a: np.ndarray  # (L, 2) [px] projected first end
+    length: np.ndarray  # (L,) [px] projected length
+    tdir: np.ndarray  # (L, 2) unit tangent, from a to the second end
+    n: np.ndarray  # (L, 2) unit normal, away from the face interior
+    good: np.ndarray  # (L,) in front of the camera and at least min_length long
+
+
+def _project(
+    lines: list[ModelLine], cMo: np.ndarray, K: CameraIntrinsics, cfg: MovingEdgeConfig
+) -> _Projection:
+    """All lines at once: end points, and a point 2 mm outwards of each midpoint."""
     R, t = cMo[:3, :3], cMo[:3, 3]
     nl = len(lines)
-    if nl == 0:
-        return _empty(0, 0, {})
-    # all lines at once: end points, and a point 2 mm outwards of each midpoint
     P0 = np.array([ln.p0 for ln in lines])  # (L, 3) [m]
     P1 = np.array([ln.p1 for ln in lines])
     out = np.array([ln.outward for ln in lines])
@@ -148,20 +147,31 @@ def track_lines(
     n = np.stack([-tdir[:, 1], tdir[:, 0]], 1)
     flip = np.einsum("ij,ij->i", n, q1 - q0) < 0
     n[flip] = -n[flip]
-    # sites every sample_step, centred on the segment, end_margin from both ends
+    return _Projection(P0, P1, a, length, tdir, n, good)
+
+
+def _sites(
+    proj: _Projection, cfg: MovingEdgeConfig, margin: float, shape: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(p (N, 2) [px], lid (N,))``: sites every sample_step, centred on each segment,
+    end_margin from both ends, ``margin`` inside the image; None when there are none."""
+    H, W = shape
+    length = proj.length
     n_s = np.where(
-        good, np.floor((length - 2 * cfg.end_margin) / cfg.sample_step + 1e-9).astype(int) + 1, 0
+        proj.good,
+        np.floor((length - 2 * cfg.end_margin) / cfg.sample_step + 1e-9).astype(int) + 1,
+        0,
     )
     n_s = np.maximum(n_s, 0)
     if n_s.sum() == 0:
-        return _empty(0, 0, {})
-    lid = np.repeat(np.arange(nl), n_s)
+        return None
+    lid = np.repeat(np.arange(len(length)), n_s)
     first = np.repeat(np.cumsum(n_s) - n_s, n_s)
     k = np.arange(len(lid)) - first
     span = (n_s - 1) * cfg.sample_step
     s0 = 0.5 * (length - span)  # first site, centred
     sp = s0[lid] + k * cfg.sample_step
-    p = a[lid] + sp[:, None] * tdir[lid]
+    p = proj.a[lid] + sp[:, None] * proj.tdir[lid]
     inside = (
         (p[:, 0] >= margin)
         & (p[:, 0] < W - 1 - margin)
@@ -170,10 +180,19 @@ def track_lines(
     )
     p, lid = p[inside], lid[inside]
     if len(p) == 0:
-        return _empty(0, 0, {})
-    n_lines = len(np.unique(lid))
-    nrm = n[lid]
-    tan = tdir[lid]
+        return None
+    return p, lid
+
+
+def _mask_response(
+    grey: np.ndarray, p: np.ndarray, nrm: np.ndarray, tan: np.ndarray, R_: int, half: int
+) -> np.ndarray:
+    """(N, 2 R + 1) oriented mask response of every site at normal offsets ``-R .. R``.
+
+    The grey image is sampled (bilinear) on the edge-aligned grid around each candidate
+    and summed along the edge; the response at ``k`` is
+    ``100 sum_{i=1..half} prof(k + i) - prof(k - i)``.
+    """
     N = len(p)
     ks = np.arange(-R_ - half, R_ + half + 1, dtype=float)  # normal offsets
     js = np.arange(-half, half + 1, dtype=float)  # tangent offsets
@@ -192,21 +211,23 @@ def track_lines(
     my = Y.reshape(N * len(js), len(ks)).astype(np.float32)
     vals = cv2.remap(grey, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
     prof = vals.reshape(N, len(js), len(ks)).sum(axis=1)  # (N, K) summed along the edge
-    # oriented mask response at k in [-R, R]: sum_{i=1..half} prof(k+i) - prof(k-i)
     c = half
     resp = np.zeros((N, 2 * R_ + 1))
     for i in range(1, half + 1):
         resp += prof[:, c + i : c + i + 2 * R_ + 1] - prof[:, c - i : c - i + 2 * R_ + 1]
     resp *= 100.0
-    pol = np.array([ln.polarity for ln in lines], dtype=float)[lid]
-    sgn = resp * pol[:, None]
-    # local maxima above threshold
+    return resp
+
+
+def _valid_candidates(
+    sgn: np.ndarray, lid: np.ndarray, nl: int, E: np.ndarray, cfg: MovingEdgeConfig
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(valid (N, 2R+1), cnt (L,))``: candidates with the model's polarity, local maxima
+    above the likelihood threshold and, where the line's contrast ``E`` is known, inside
+    the contrast tolerance; a line the tolerance kills falls back to the polarity test
+    alone (the contrast is re-learnt). ``cnt``: sites per line (at least 1)."""
     padded = np.pad(sgn, ((0, 0), (1, 1)), constant_values=-np.inf)
     peak = (sgn >= padded[:, :-2]) & (sgn >= padded[:, 2:]) & (sgn > cfg.likelihood_threshold)
-    expected_contrast = expected_contrast or {}
-    keys = [line_key(line) for line in lines]
-    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
-    E = E_line[lid]
     tol = peak & ~np.isnan(E)[:, None]
     with np.errstate(invalid="ignore"):
         tol &= (sgn >= (1 - cfg.mu1) * E[:, None]) & (sgn <= (1 + cfg.mu2) * E[:, None])
@@ -221,11 +242,13 @@ def track_lines(
     relearn = (
         has_tol & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
     )
-    valid = np.where(relearn[lid][:, None], peak, valid)
-    score = np.where(valid, sgn, -np.inf)
-    best = np.argmax(score, axis=1)
-    found = np.isfinite(score[np.arange(N), best])
-    # sub-pixel refinement: parabola through the neighbours
+    return np.where(relearn[lid][:, None], peak, valid), cnt
+
+
+def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
+    """(N,) [px] offset along the normal of the chosen candidate, refined by a parabola
+    through its neighbours (none at the ends of the search range)."""
+    N = len(sgn)
     kk = np.clip(best, 1, 2 * R_ - 1)
     y0 = sgn[np.arange(N), kk - 1]
     y1 = sgn[np.arange(N), kk]
@@ -234,30 +257,70 @@ def track_lines(
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
     delta = np.where(best == kk, np.clip(delta, -0.5, 0.5), 0.0)
-    off = best - R_ + delta
-    meas = p + off[:, None] * nrm
+    return best - R_ + delta
+
+
+def _line_medians(lid: np.ndarray, chosen: np.ndarray, keep: np.ndarray, keys: list) -> dict:
+    """Line key -> median of the chosen contrasts of its kept sites."""
+    if not keep.any():
+        return {}
+    # per-line median of the chosen contrasts: sort by (line, value), take the middle
+    kl, kv = lid[keep], chosen[keep]
+    order = np.lexsort((kv, kl))
+    kl, kv = kl[order], kv[order]
+    ids, start, count = np.unique(kl, return_index=True, return_counts=True)
+    lo = start + (count - 1) // 2
+    hi = start + count // 2
+    med = 0.5 * (kv[lo] + kv[hi])
+    return {keys[i]: float(v) for i, v in zip(ids, med)}
+
+
+def track_lines(
+    grey: np.ndarray,
+    cMo: np.ndarray,
+    lines: list[ModelLine],
+    K: CameraIntrinsics,
+    config: MovingEdgeConfig | None = None,
+    expected_contrast: dict | None = None,
+    search_range: int | None = None,
+) -> EdgeSites:
+    """Search every line's sites along its normal in ``grey`` (float32), from pose ``cMo``."""
+    cfg = config or MovingEdgeConfig()
+    R_ = cfg.range if search_range is None else int(search_range)
+    half = cfg.mask_size // 2
+    nl = len(lines)
+    if nl == 0:
+        return _empty(0, 0, {})
+    proj = _project(lines, cMo, K, cfg)
+    sites = _sites(proj, cfg, R_ + half + 2, grey.shape)
+    if sites is None:
+        return _empty(0, 0, {})
+    p, lid = sites
+    n_lines = len(np.unique(lid))
+    nrm = proj.n[lid]
+    N = len(p)
+    resp = _mask_response(grey, p, nrm, proj.tdir[lid], R_, half)
+    pol = np.array([ln.polarity for ln in lines], dtype=float)[lid]
+    sgn = resp * pol[:, None]
+    keys = [line_key(line) for line in lines]
+    expected_contrast = expected_contrast or {}
+    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
+    valid, cnt = _valid_candidates(sgn, lid, nl, E_line[lid], cfg)
+    score = np.where(valid, sgn, -np.inf)
+    best = np.argmax(score, axis=1)
+    found = np.isfinite(score[np.arange(N), best])
+    meas = p + _subpixel_offset(sgn, best, R_)[:, None] * nrm
     # good-moving test per line
     frac_found = np.bincount(lid, found, minlength=nl) / cnt
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
-    chosen = sgn[np.arange(N), best]
-    line_contrast: dict = {}
-    if keep.any():
-        # per-line median of the chosen contrasts: sort by (line, value), take the middle
-        kl, kv = lid[keep], chosen[keep]
-        order = np.lexsort((kv, kl))
-        kl, kv = kl[order], kv[order]
-        ids, start, count = np.unique(kl, return_index=True, return_counts=True)
-        lo = start + (count - 1) // 2
-        hi = start + count // 2
-        med = 0.5 * (kv[lo] + kv[hi])
-        line_contrast = {keys[i]: float(v) for i, v in zip(ids, med)}
+    line_contrast = _line_medians(lid, sgn[np.arange(N), best], keep, keys)
     if not keep.any():
         return _empty(N, n_lines, line_contrast)
     idx = np.nonzero(keep)[0]
     return EdgeSites(
         points=meas[idx],
-        P0=P0[lid[idx]],
-        P1=P1[lid[idx]],
+        P0=proj.P0[lid[idx]],
+        P1=proj.P1[lid[idx]],
         line=lid[idx],
         contrast=sgn[idx, best[idx]],
         n_expected=N,

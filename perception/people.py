@@ -224,6 +224,18 @@ def backproject(depth: np.ndarray, intrinsics: CameraIntrinsics, stride: int = 1
     return p_c, np.stack([u, v], 1)
 
 
+def _frame_problem(depth: np.ndarray, intrinsics: CameraIntrinsics) -> str:
+    """Why ``depth`` is not a usable (H, W) depth image for ``intrinsics`` ("" if it is)."""
+    if depth.ndim != 2 or depth.size == 0:
+        return f"depth image must be (H, W), got shape {depth.shape}"
+    if depth.shape != (intrinsics.height, intrinsics.width):
+        return (
+            f"depth image {depth.shape} does not match the intrinsics "
+            f"({intrinsics.height}, {intrinsics.width})"
+        )
+    return ""
+
+
 class PeopleDetector:
     """Segment human-sized clusters in a depth frame and estimate each body centre in ``b``.
 
@@ -263,17 +275,9 @@ class PeopleDetector:
         if bMc.shape != (4, 4) or not np.all(np.isfinite(bMc)):
             raise PeoplePerceptionError(f"bMc must be a finite (4, 4) pose, got shape {bMc.shape}")
         depth = np.asarray(depth)
-        if depth.ndim != 2 or depth.size == 0:
-            return PeopleDetectionResult(
-                "invalid_frame", f"depth image must be (H, W), got shape {depth.shape}", stamp=stamp
-            )
-        if depth.shape != (intrinsics.height, intrinsics.width):
-            return PeopleDetectionResult(
-                "invalid_frame",
-                f"depth image {depth.shape} does not match the intrinsics "
-                f"({intrinsics.height}, {intrinsics.width})",
-                stamp=stamp,
-            )
+        bad = _frame_problem(depth, intrinsics)
+        if bad:
+            return PeopleDetectionResult("invalid_frame", bad, stamp=stamp)
         p_c, uv = backproject(depth, intrinsics, cfg.pixel_stride)
         in_range = (p_c[:, 2] >= cfg.min_range_m) & (p_c[:, 2] <= cfg.max_range_m)
         n_valid = int(np.count_nonzero(in_range))
@@ -298,10 +302,32 @@ class PeopleDetector:
                 stamp=stamp,
                 n_valid_pixels=n_valid,
             )
+        detections, rejected = self._examine(p_b, uv, depth, bMc[:2, 3], stamp)
+        if detections:
+            return PeopleDetectionResult(
+                "ok",
+                f"{len(detections)} person(s)",
+                tuple(detections),
+                tuple(rejected),
+                stamp,
+                n_valid,
+            )
+        return PeopleDetectionResult(
+            "no_person",
+            f"{len(rejected)} cluster(s), none human-sized",
+            (),
+            tuple(rejected),
+            stamp,
+            n_valid,
+        )
 
+    def _examine(
+        self, p_b: np.ndarray, uv: np.ndarray, depth: np.ndarray, cam_xy: np.ndarray, stamp: float
+    ) -> tuple[list[PersonDetection], list[RejectedCluster]]:
+        """Cluster the body-band points ``p_b`` (N, 3) [m] (pixels ``uv``), judge each cluster;
+        the human-sized ones become detections (nearest first), the others rejections."""
         detections: list[PersonDetection] = []
         rejected: list[RejectedCluster] = []
-        cam_xy = bMc[:2, 3]
         for cluster in self._clusters(p_b, uv):
             verdict = self._judge(cluster, depth)
             xy = cluster.xyz[:, :2]
@@ -326,23 +352,7 @@ class PeopleDetector:
                 )
             )
         detections.sort(key=lambda d: d.distance_m)
-        if detections:
-            return PeopleDetectionResult(
-                "ok",
-                f"{len(detections)} person(s)",
-                tuple(detections),
-                tuple(rejected),
-                stamp,
-                n_valid,
-            )
-        return PeopleDetectionResult(
-            "no_person",
-            f"{len(rejected)} cluster(s), none human-sized",
-            (),
-            tuple(rejected),
-            stamp,
-            n_valid,
-        )
+        return detections, rejected
 
     def _body_centre(self, xy: np.ndarray, cam_xy: np.ndarray) -> np.ndarray:
         """Body centre (2,) [m] from the visible points ``xy`` (N, 2) (module docstring, 5.).

@@ -214,6 +214,40 @@ class VVSResult:
     covariance: np.ndarray  # (6, 6) (L^T W L)^-1 sigma^2 [m^2, rad^2]
 
 
+def _damped_step(
+    H: np.ndarray, g: np.ndarray, depth: float, config: VVSConfig
+) -> np.ndarray | None:
+    """(6,) Levenberg-Marquardt step ``v = -lambda (H + mu diag(H))^-1 g`` scaled into the
+    trust region (at most ``max_step_rotation`` [rad] and ``max_step_translation * depth``
+    [m]); None when the system is singular."""
+    A = H + config.mu * np.diag(np.diag(H)) + 1e-12 * np.eye(6)
+    try:
+        v = -config.lambda_gain * np.linalg.solve(A, g)
+    except np.linalg.LinAlgError:
+        return None
+    scale = max(
+        float(np.linalg.norm(v[3:])) / config.max_step_rotation,
+        float(np.linalg.norm(v[:3])) / (config.max_step_translation * depth),
+        1.0,
+    )
+    return v / scale
+
+
+def _residual_statistics(
+    we: np.ndarray, re: np.ndarray, wk: np.ndarray, rk: np.ndarray, H: np.ndarray
+) -> tuple[float, np.ndarray]:
+    """(weighted RMS residual [px], (6, 6) covariance ``H^-1 rms^2``) at the final pose."""
+    wsum = float(we.sum() + 2 * wk.sum())
+    ss = float((we * re**2).sum() + (np.repeat(wk, 2) * rk**2).sum())
+    rms = float(np.sqrt(ss / wsum)) if wsum > 0 else float("inf")
+    try:
+        with np.errstate(invalid="ignore", over="ignore"):
+            cov = np.linalg.inv(H + 1e-12 * np.eye(6)) * min(max(rms, 1e-3), 1e6) ** 2
+    except np.linalg.LinAlgError:
+        cov = np.full((6, 6), np.inf)
+    return rms, cov
+
+
 def solve_pose(
     cMo0: np.ndarray,
     K: CameraIntrinsics,
@@ -265,19 +299,9 @@ def solve_pose(
             # weakly observed directions (the yaw of a face seen head-on) where they were
             H = H + np.diag(wp)
             g = g + wp * acc
-        A = H + cfg.mu * np.diag(np.diag(H)) + 1e-12 * np.eye(6)
-        try:
-            v = -cfg.lambda_gain * np.linalg.solve(A, g)
-        except np.linalg.LinAlgError:
+        v = _damped_step(H, g, max(float(cMo[2, 3]), 1e-3), cfg)
+        if v is None:
             break
-        # trust region: at most max_step_rotation [rad] and max_step_translation x depth
-        depth = max(float(cMo[2, 3]), 1e-3)
-        scale = max(
-            float(np.linalg.norm(v[3:])) / cfg.max_step_rotation,
-            float(np.linalg.norm(v[:3])) / (cfg.max_step_translation * depth),
-            1.0,
-        )
-        v = v / scale
         acc = acc + v
         cMo = apply_twist(cMo, v)
         if float(np.linalg.norm(v)) < cfg.stop_twist:
@@ -287,14 +311,7 @@ def solve_pose(
         re, _ = edge_residuals(cMo, edge_P0, edge_P1, edge_m, K)  # type: ignore[arg-type]
     if nk:
         rk, _ = point_residuals(cMo, klt_X, klt_m, K)  # type: ignore[arg-type]
-    wsum = float(we.sum() + 2 * wk.sum())
-    ss = float((we * re**2).sum() + (np.repeat(wk, 2) * rk**2).sum())
-    rms = float(np.sqrt(ss / wsum)) if wsum > 0 else float("inf")
-    try:
-        with np.errstate(invalid="ignore", over="ignore"):
-            cov = np.linalg.inv(H + 1e-12 * np.eye(6)) * min(max(rms, 1e-3), 1e6) ** 2
-    except np.linalg.LinAlgError:
-        cov = np.full((6, 6), np.inf)
+    rms, cov = _residual_statistics(we, re, wk, rk, H)
     return VVSResult(
         cMo=cMo,
         edge_weights=we,

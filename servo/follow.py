@@ -52,6 +52,10 @@ cancel the step aside. Both have
 (``wz = turn_gain * bearing``) so the camera keeps them. With ``allow_reverse = False`` a
 person nearer than ``d_s`` stops the base instead (visp_naoqi's behaviour). Status
 ``too_close`` (nearer than ``d_s``) or ``evading``.
+
+A person who is not seen right now (a tracker's prediction) may have walked towards the
+robot, so the prediction is never driven towards: :func:`retreat_only` keeps a twist's
+translation only if it moves away from the predicted position.
 """
 
 from __future__ import annotations
@@ -320,3 +324,18 @@ class FollowServo:
     def _stop(self, d: float, bearing: float, status: str, reason: str) -> FollowCommand:
         err = d - self.config.desired_distance_m
         return FollowCommand((0.0, 0.0, 0.0), d, err, bearing, np.zeros(2), status, reason)
+
+
+def retreat_only(
+    base_velocity: tuple[float, float, float], person_b: np.ndarray
+) -> tuple[float, float, float]:
+    """Keep the translation of ``(vx, vy, wz)`` only if it moves away from ``person_b``.
+
+    ``(vx, vy) . p_b < 0`` (strictly away from the person's position ``p_b``, base frame,
+    (2,)/(3,) [m]): kept as is; otherwise only the rotation ``wz`` is kept. The rule for a
+    person who is not seen now: never towards them; turning to them, or away, is allowed.
+    """
+    vx, vy, wz = (float(v) for v in base_velocity)
+    if vx * float(person_b[0]) + vy * float(person_b[1]) < 0.0:
+        return (vx, vy, wz)
+    return (0.0, 0.0, wz)

@@ -50,8 +50,8 @@ class AdaptiveGain:
     ``operator()(vpColVector)``).
     """
 
-    def __init__(self, config: AdaptiveGainConfig | None = None) -> None:
-        self.config = config or AdaptiveGainConfig()
+    def __init__(self, config: AdaptiveGainConfig) -> None:
+        self.config = config
         a = self.config.gain_at_zero - self.config.gain_at_infinity
         if abs(a) <= _EPS:
             b = 0.0

@@ -11,10 +11,12 @@
   the goal goes through the *model*, so any calibration error of the model lands in the
   result, which is the point of the comparison with the visual servo.
 * :class:`JointMove` -- a minimum-jerk joint trajectory ``q(s) = q_0 + (q_1 - q_0)
-  (10 s^3 - 15 s^4 + 6 s^5)``, ``s = t / T``, played as velocities plus a proportional
+  (10 s^3 - 15 s^4 + 6 s^5)``, ``s = t / T`` (:class:`servo.trajectory.MinJerkTrajectory`,
+  the profile the arm raise plays too), played as velocities plus a proportional
   correction ``kp (q(t) - q_meas)``; the ``Motion`` contract of the leaves.
-* :class:`CartesianMove` -- a straight-line move of a frame by ``delta`` [m] in the model's
-  world axes, planned once by :func:`solve_ik` and played as a :class:`JointMove`.
+* :class:`CartesianMove` -- a straight-line move of a frame by ``delta`` [m] along the
+  odometry axes (the model's universe), planned once by :func:`solve_ik` and played as a
+  :class:`JointMove`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import numpy as np
 from core.frames import inv, thetau
 from core.model import KinematicModel
 from servo.errors import ServoError
+from servo.trajectory import MinJerkTrajectory
 
 
 @dataclass(frozen=True)
@@ -68,12 +71,13 @@ def pose_log(M: np.ndarray) -> np.ndarray:
 def solve_ik(
     model: KinematicModel,
     frame: str,
-    wMd: np.ndarray,
+    odomMd: np.ndarray,
     q0: np.ndarray,
     joints: Sequence[str],
     config: IkConfig | None = None,
 ) -> tuple[np.ndarray, float]:
-    """Move ``joints`` so that ``frame`` reaches ``wMd`` (model world); (q, final ||W e||)."""
+    """Move ``joints`` so that ``frame`` reaches ``odomMd`` (odometry frame, the model's
+    universe); (q, final ||W e||)."""
     cfg = config or IkConfig()
     q = np.array(q0, dtype=float)
     idx = [model.joint_names.index(j) for j in joints]
@@ -81,7 +85,7 @@ def solve_ik(
     W = np.diag(cfg.weights)
     err = math.inf
     for _ in range(cfg.iterations):
-        e = W @ pose_log(inv(model.frame_pose(frame, q)) @ wMd)
+        e = W @ pose_log(inv(model.frame_pose(frame, q)) @ odomMd)
         err = float(np.linalg.norm(e))
         if err < cfg.tolerance:
             break
@@ -103,19 +107,13 @@ class MoveCommand:
     done: bool = False
 
 
-def min_jerk(s: float) -> tuple[float, float]:
-    """(position, d/ds) of ``10 s^3 - 15 s^4 + 6 s^5`` on [0, 1] (clamped)."""
-    s = min(max(s, 0.0), 1.0)
-    return 10 * s**3 - 15 * s**4 + 6 * s**5, 30 * s**2 - 60 * s**3 + 30 * s**4
-
-
 class JointMove:
     """Minimum-jerk move of some joints to a goal that is fixed when the motion starts.
 
     ``goal(q_start) -> {joint: angle}`` is called on the first step (elapsed 0) so the goal
     may depend on where the arm is. Duration ``T = max(min_duration, 1.875 |dq|_i / (f vmax_i))``
-    (1.875 = peak of the minimum-jerk velocity profile), then ``settle`` seconds of
-    proportional hold; done after that.
+    (1.875 = peak of the minimum-jerk velocity profile, :meth:`MinJerkTrajectory.plan`),
+    then ``settle`` seconds of proportional hold; done after that.
     """
 
     def __init__(
@@ -135,7 +133,7 @@ class JointMove:
         self.min_duration = min_duration
         self.kp = kp
         self.settle = settle
-        self._plan: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._plan: MinJerkTrajectory | None = None
 
     @property
     def joint_names(self) -> Sequence[str]:
@@ -145,7 +143,7 @@ class JointMove:
     @property
     def duration(self) -> float:
         """Duration of the planned move [s] (0 before the first step)."""
-        return 0.0 if self._plan is None else self._plan[2]
+        return 0.0 if self._plan is None else self._plan.duration
 
     def reset(self) -> None:
         """Plan again at the next step."""
@@ -157,18 +155,13 @@ class JointMove:
         if self._plan is None or elapsed <= 0.0:
             target = self.goal(q)
             q1 = np.array([float(target.get(j, q[j])) for j in self._joints])
-            dq = np.abs(q1 - q_now)
-            T = max(
-                self.min_duration,
-                float(np.max(1.875 * dq / (self.velocity_fraction * self.vmax), initial=0.0)),
+            self._plan = MinJerkTrajectory.plan(
+                q_now, q1, 0.0, self.vmax, self.velocity_fraction, self.min_duration
             )
-            self._plan = (q_now, q1, T)
-        q0, q1, T = self._plan
-        if elapsed >= T + self.settle:
+        plan = self._plan
+        if elapsed >= plan.duration + self.settle:
             return MoveCommand(dict.fromkeys(self._joints, 0.0), done=True)
-        p, dp = min_jerk(elapsed / T)
-        ref = q0 + (q1 - q0) * p
-        v = (q1 - q0) * dp / T + self.kp * (ref - q_now)
+        v = plan.velocity(elapsed) + self.kp * (plan.position(elapsed) - q_now)
         v = np.clip(v, -self.vmax, self.vmax)
         return MoveCommand(dict(zip(self._joints, (float(x) for x in v))))
 
@@ -187,7 +180,7 @@ def posture_move(
 
 
 class CartesianMove(JointMove):
-    """Move ``frame`` by ``delta`` (3,) [m] in model-world axes, orientation kept.
+    """Move ``frame`` by ``delta`` (3,) [m] along the odometry axes, orientation kept.
 
     The goal is solved once at the start by :func:`solve_ik` from the measured joints
     (``posture`` gives the other joints the model needs, e.g. head and legs).
@@ -215,10 +208,9 @@ class CartesianMove(JointMove):
         positions = dict(self.posture() if self.posture is not None else {})
         positions.update(q)
         q_model = self.model.q_from({k: v for k, v in positions.items() if k in known})
-        wM = self.model.frame_pose(self.frame, q_model)
-        wMd = wM.copy()
-        wMd[:3, 3] += self.delta
-        q_goal, _ = solve_ik(self.model, self.frame, wMd, q_model, self.joint_names)
+        odomMd = self.model.frame_pose(self.frame, q_model).copy()
+        odomMd[:3, 3] += self.delta
+        q_goal, _ = solve_ik(self.model, self.frame, odomMd, q_model, self.joint_names)
         return {j: float(q_goal[self.model.joint_names.index(j)]) for j in self.joint_names}
 
 
@@ -227,7 +219,6 @@ __all__ = [
     "IkConfig",
     "JointMove",
     "MoveCommand",
-    "min_jerk",
     "pose_log",
     "posture_move",
     "solve_ik",

@@ -6,7 +6,8 @@ calibration is poor (thesis chapter 4: that is why the hand is tracked by vision
 
 Configuration vector ``q`` (nq == nv here): the planar base ``base_x``, ``base_y`` [m] and
 ``base_yaw`` [rad] (one Pinocchio composite joint: slide x, slide y, hinge z, all relative to
-the odometry/world frame), then every hinge of the robot in MJCF order (legs, head, arms, hands,
+the odometry frame ``odom``, the model's universe: the controller never sees the simulator's
+world ``w``), then every hinge of the robot in MJCF order (legs, head, arms, hands,
 fingers) [rad]. Frames are the MJCF sites (see the frame table in :mod:`core.frames`):
 ``base_footprint``, ``torso``, ``CameraBottom_optical``, ``CameraTop_optical``,
 ``CameraDepth_optical``, ``r_wrist``, ``r_gripper``, ``r_hand_markers``.
@@ -217,13 +218,13 @@ class KinematicModel:
         pin.framesForwardKinematics(self.model, self.data, q + self._offset)
 
     def frame_pose(self, frame: str, q: np.ndarray) -> np.ndarray:
-        """(4, 4) ``wMf``: pose of ``frame`` in the model's odometry (world) frame."""
+        """(4, 4) ``odomMf``: pose of ``frame`` in the model's odometry frame (its universe)."""
         fid = self._frame_id(frame)
         self._forward(q)
         return np.array(self.data.oMf[fid].homogeneous)
 
     def relative_pose(self, a: str, b: str, q: np.ndarray) -> np.ndarray:
-        """(4, 4) ``aMb`` = ``wMa^-1 wMb``."""
+        """(4, 4) ``aMb`` = ``odomMa^-1 odomMb``."""
         ia, ib = self._frame_id(a), self._frame_id(b)
         self._forward(q)
         return np.array((self.data.oMf[ia].inverse() * self.data.oMf[ib]).homogeneous)
@@ -233,7 +234,7 @@ class KinematicModel:
 
         .. math:: {}^f v = J(q) \\dot q_{joints}
 
-        Columns of the base joints are for base velocities relative to the world
+        Columns of the base joints are for base velocities relative to the odometry frame
         (``base_x``/``base_y`` along the odometry axes [m/s], ``base_yaw`` [rad/s]).
         """
         fid = self._frame_id(frame)

@@ -17,15 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.model import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, KinematicModel
+from core.model import ARM_JOINTS, BASE_FRAME, CAMERA_FRAME, POSTURE_JOINTS, KinematicModel
 from servo.base_servo import BaseServo
 from servo.config import ArmRaiseConfig, BaseServoConfig, JointServoConfig, StopConfig
 from servo.criteria import ConvergenceMonitor, error_norms
 from servo.hand_servo import HandServo
 from servo.trajectory import ArmRaise
-
-#: Joints besides the arm whose angles place the camera and the hand in the model.
-POSTURE_JOINTS = ("KneePitch", "HipPitch", "HipRoll", "HeadYaw", "HeadPitch")
 
 
 @dataclass(frozen=True)

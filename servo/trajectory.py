@@ -7,6 +7,10 @@
 has zero velocity and acceleration at both ends and peak speed ``1.875 |dq| / T`` at
 ``s = 1/2``. :meth:`MinJerkTrajectory.plan` picks the shortest ``T >= min_duration`` that
 keeps every joint's peak speed under ``fraction * vmax``. Sampled on simulation time.
+
+The project's one minimum-jerk profile (:func:`min_jerk`): the arm raise (:class:`ArmRaise`)
+and the joint moves of :mod:`servo.ik` (the hand-into-view recovery to the same posture, the
+lift, the hand-over postures) all play a :class:`MinJerkTrajectory`.
 """
 
 from __future__ import annotations
@@ -19,6 +23,16 @@ from servo.config import ArmRaiseConfig
 from servo.errors import ServoError
 
 PEAK_SPEED_FACTOR = 1.875  # max of d/ds (10 s^3 - 15 s^4 + 6 s^5), at s = 1/2
+
+
+def min_jerk(s: float) -> tuple[float, float, float]:
+    """``(p, dp/ds, d2p/ds2)`` of ``p(s) = 10 s^3 - 15 s^4 + 6 s^5``, ``s`` clamped to [0, 1]."""
+    s = min(max(float(s), 0.0), 1.0)
+    return (
+        10 * s**3 - 15 * s**4 + 6 * s**5,
+        30 * s**2 - 60 * s**3 + 30 * s**4,
+        60 * s - 180 * s**2 + 120 * s**3,
+    )
 
 
 class MinJerkTrajectory:
@@ -52,23 +66,20 @@ class MinJerkTrajectory:
         T = max(float(np.max(PEAK_SPEED_FACTOR * dq / vlim, initial=0.0)), min_duration, 1e-6)
         return cls(q0, qf, t0, T)
 
-    def _s(self, t: float) -> float:
-        return float(np.clip((float(t) - self.t0) / self.duration, 0.0, 1.0))
+    def _profile(self, t: float) -> tuple[float, float, float]:
+        return min_jerk((float(t) - self.t0) / self.duration)
 
     def position(self, t: float) -> np.ndarray:
         """(n,) q(t) [rad]."""
-        s = self._s(t)
-        return self.q0 + (self.qf - self.q0) * (10 * s**3 - 15 * s**4 + 6 * s**5)
+        return self.q0 + (self.qf - self.q0) * self._profile(t)[0]
 
     def velocity(self, t: float) -> np.ndarray:
         """(n,) dq/dt [rad/s] (zero outside the interval)."""
-        s = self._s(t)
-        return (self.qf - self.q0) * (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration
+        return (self.qf - self.q0) * self._profile(t)[1] / self.duration
 
     def acceleration(self, t: float) -> np.ndarray:
         """(n,) d2q/dt2 [rad/s^2] (zero outside the interval)."""
-        s = self._s(t)
-        return (self.qf - self.q0) * (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2
+        return (self.qf - self.q0) * self._profile(t)[2] / self.duration**2
 
     def done(self, t: float) -> bool:
         """True once ``t >= t0 + duration``."""

@@ -80,8 +80,8 @@ class WorldConfig:
     randomize: bool = True  # False: the nominal box/robot/light/person below
     # box centre on the table, relative to the table centre [m]; yaw [rad]. The table's near
     # edge is at x -0.40: the box stands 5-9 cm in from it (issue #8: position and yaw on the
-    # table). With these ranges the base, where it grasps (servo.config.SIM_CDMO), keeps clear
-    # of the table legs and the left arm of the table (tests/sim/test_sim_table_clearance.py).
+    # table). With these ranges the base, where it grasps (servo.motion_config.SIM_CDMO), keeps
+    # clear of the table legs and the left arm of the table (tests/sim/test_sim_table_clearance.py).
     box_x_range: tuple[float, float] = (-0.35, -0.31)
     box_y_range: tuple[float, float] = (-0.25, 0.10)
     box_yaw_range: tuple[float, float] = (-0.5, 0.5)

@@ -287,14 +287,14 @@ def loss_and_recovery(
     bw.robot.teleport({"HeadYaw": on[0] + 1.2, "HeadPitch": on[1]})
     for _ in range(away):
         stamp += dt
-        o = tracker.process(bw.render(), bw.K, stamp)
+        o = tracker.track(bw.render(), bw.K, stamp)
         statuses.append(o.status)
         nv += o.status == "not_in_view" and o.cMo is None
     bw.robot.teleport({"HeadYaw": on[0], "HeadPitch": on[1]})
     frames_to_track, err = None, (float("nan"), float("nan"))
     for i in range(back):
         stamp += dt
-        o = tracker.process(bw.render(), bw.K, stamp)
+        o = tracker.track(bw.render(), bw.K, stamp)
         statuses.append(o.status)
         if o.status == "tracking" and frames_to_track is None:
             frames_to_track = i + 1
@@ -343,7 +343,7 @@ def run(frames: int, seed: int, placements: int = 40) -> dict:
         img = bw.render()
         tracker.reset()
         t0 = time.perf_counter()
-        obs = tracker.process(img, K, 0.0)
+        obs = tracker.track(img, K, 0.0)
         init_ms.append(1000.0 * (time.perf_counter() - t0))
         dists.append(d)
         if init_ok(bw.box_model, K, obs.cMo, bw.cMo()):
@@ -359,7 +359,7 @@ def run(frames: int, seed: int, placements: int = 40) -> dict:
     hold_dist = []
     for f in world_sequence(bw, frames, seed):
         t0 = time.perf_counter()
-        obs = tracker.process(f.image, K, f.stamp)
+        obs = tracker.track(f.image, K, f.stamp)
         dt = 1000.0 * (time.perf_counter() - t0)
         statuses[obs.status] = statuses.get(obs.status, 0) + 1
         if obs.status == "tracking":

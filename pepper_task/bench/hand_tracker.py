@@ -418,7 +418,7 @@ def measure(frames: Iterator[BenchFrame], intrinsics: CameraIntrinsics) -> dict[
             tracker.reset()
         was_tracking = tracker.tracking
         t0 = time.perf_counter()
-        obs = tracker.update(f.image, intrinsics, stamp=f.stamp)
+        obs = tracker.track(f.image, intrinsics, stamp=f.stamp)
         dt = (time.perf_counter() - t0) * 1e3  # [ms]
         if f.index == 0:
             cold_ms.append(dt)

@@ -27,25 +27,22 @@ and the servo benchmark's); the controllers never see it with ``--perception rea
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
-import os
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from core.errors import ConfigError, PepperTaskError
-from pepper_task.bench.mission_report import (
-    METHODS,
-    markdown_report,
-    summarise,
-    write_plots,
-)
+from pepper_task.bench.jobs import run_jobs
+from pepper_task.bench.mission_report import markdown_report, summarise, write_plots
 from pepper_task.errors import AppError
+from pepper_task.mission import controller_calibration
+from pepper_task.report import calibration_summary
+from trees.stages import METHODS
 
 HELP = "seeded whole-mission trials per method against thesis table 8.1"
 
@@ -66,10 +63,6 @@ RANGE_OPTIONS: dict[str, str] = {
 
 #: Record fields that measure the machine, not the simulation (left out of determinism checks).
 WALL_FIELDS: tuple[str, ...] = ("wall_time_s", "cpu_time_s", "mission_wall_time_s")
-
-J = TypeVar("J")
-R = TypeVar("R")
-
 
 # --------------------------------------------------------------------------------------------
 # jobs
@@ -161,13 +154,10 @@ def calibration_error(report: Mapping[str, Any], trial: MissionTrial) -> tuple[f
     report's ``calibration`` summary; then the value is :func:`hand_error_at_camera_mm`.
     Otherwise the report's largest joint offset [deg] is used.
     """
-
-    from pepper_task import run_cmd
-
     summary = report.get("calibration")
     try:
-        cal = run_cmd.controller_calibration(trial.seed, trial.config.world.calibration_scale)
-        if isinstance(summary, Mapping) and run_cmd.calibration_summary(cal) == dict(summary):
+        cal = controller_calibration(trial.seed, trial.config.world.calibration_scale)
+        if isinstance(summary, Mapping) and calibration_summary(cal) == dict(summary):
             return round(hand_error_at_camera_mm(cal, trial.config.servo), 3), "mm"
     except (AttributeError, TypeError, ValueError, PepperTaskError):
         pass
@@ -298,144 +288,6 @@ def run_job(job: MissionTrial | GainTrial) -> dict[str, Any]:
     if isinstance(job, GainTrial):
         return run_gain_trial(job)
     return run_mission_trial(job)
-
-
-# --------------------------------------------------------------------------------------------
-# parallel machinery
-# --------------------------------------------------------------------------------------------
-
-_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
-
-
-@contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Children spawned inside inherit one BLAS/OpenMP thread each (restored afterwards)."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
-    try:
-        yield
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-
-
-def _child(fn: Callable[[J], R], job: J, conn: Any) -> None:
-    """Body of one spawned worker: run ``fn(job)`` and send ``("ok", result)`` or
-    ``("error", message)`` back. Ctrl-C is the parent's to handle: it ends the children."""
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        result = fn(job)
-        message: tuple[str, Any] = ("ok", result)
-    except BaseException as exc:  # reported to the parent, which decides
-        message = ("error", f"{type(exc).__name__}: {exc}")
-    try:
-        conn.send(message)
-    finally:
-        conn.close()
-
-
-def run_jobs(
-    fn: Callable[[J], R],
-    jobs: Sequence[J],
-    n_jobs: int,
-    desc: str = "trials",
-    isolate: bool = True,
-    on_result: Callable[[R, Any], None] | None = None,
-    progress: bool = True,
-    on_crash: Callable[[J, str], R] | None = None,
-    interruptible: bool = False,
-) -> list[R]:
-    """``[fn(j) for j in jobs]``, computed by ``n_jobs`` processes, in the order of ``jobs``.
-
-    ``isolate``: every job in its own freshly spawned process, at most ``n_jobs`` at a time,
-    so no state survives from one job to the next and a result cannot depend on which
-    worker ran it; otherwise the jobs run here, one after the other. ``fn`` must be a
-    module-level function (it is pickled by name). A job whose process raises or dies
-    (signal, ``os._exit``) becomes ``on_crash(job, message)``, or a
-    :class:`~core.errors.PepperTaskError` without ``on_crash``. ``on_result(result,
-    bar)`` is called as each job finishes (in completion order) with the tqdm bar.
-    ``interruptible``: on Ctrl-C (KeyboardInterrupt) the running jobs are ended and the
-    list is returned with None for the unfinished jobs, instead of raising.
-    """
-    from tqdm import tqdm
-
-    if n_jobs < 1:
-        raise ConfigError(f"--jobs must be >= 1, got {n_jobs}")
-    results: list[Any] = [None] * len(jobs)
-    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, file=sys.stderr, smoothing=0)
-
-    def finish(i: int, status: str, value: Any) -> None:
-        if status != "ok":
-            if on_crash is None:
-                raise AppError(f"{desc}: job {i} failed: {value}")
-            value = on_crash(jobs[i], str(value))
-        results[i] = value
-        if on_result is not None:
-            on_result(value, bar)
-        bar.update()
-
-    try:
-        if not isolate:
-            for i, job in enumerate(jobs):
-                try:
-                    out: tuple[str, Any] = ("ok", fn(job))
-                except Exception as exc:
-                    out = ("error", f"{type(exc).__name__}: {exc}")
-                finish(i, *out)
-        else:
-            _run_isolated(fn, jobs, n_jobs, finish)
-    except KeyboardInterrupt:
-        if not interruptible:
-            raise
-    finally:
-        bar.close()
-    return results
-
-
-def _run_isolated(
-    fn: Callable[[J], R],
-    jobs: Sequence[J],
-    n_jobs: int,
-    finish: Callable[[int, str, Any], None],
-) -> None:
-    """At most ``n_jobs`` spawned processes, one job each, results through pipes."""
-    import multiprocessing as mp
-    from multiprocessing.connection import wait
-
-    ctx = mp.get_context("spawn")
-    pending = list(range(len(jobs)))[::-1]  # popped from the end: job 0 first
-    running: dict[Any, tuple[int, Any]] = {}  # receiving connection -> (job index, process)
-    try:
-        with _single_threaded_children():
-            while pending or running:
-                while pending and len(running) < n_jobs:
-                    i = pending.pop()
-                    recv, send = ctx.Pipe(duplex=False)
-                    proc = ctx.Process(target=_child, args=(fn, jobs[i], send), daemon=True)
-                    proc.start()
-                    send.close()  # the child holds the only writer: EOF when it dies
-                    running[recv] = (i, proc)
-                for conn in wait(list(running)):
-                    i, proc = running.pop(conn)  # type: ignore[index]
-                    try:
-                        status, value = conn.recv()  # type: ignore[union-attr]
-                    except EOFError:
-                        proc.join()
-                        status, value = "error", f"worker died (exit code {proc.exitcode})"
-                    conn.close()  # type: ignore[union-attr]
-                    proc.join()
-                    finish(i, status, value)
-    finally:
-        for conn, (_i, proc) in running.items():
-            proc.terminate()
-            proc.join()
-            conn.close()
 
 
 # --------------------------------------------------------------------------------------------
@@ -714,32 +566,25 @@ def report_only(out: Path, plots: bool = True) -> int:
     return 0
 
 
-def main(args: argparse.Namespace) -> int:
-    """Run the trials, write the files, print the table; 0 unless the input was bad."""
-    from pepper_task import run_cmd
+def _bench_config(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """The configuration the trials run with, and the benchmark's overrides of it."""
     from pepper_task.config import load_config, with_overrides
 
-    _check(args)
-    if args.report_only:
-        return report_only(args.out, not args.no_plots)
-    if not callable(getattr(run_cmd, "run_mission", None)):
-        raise AppError("pepper_task.run_cmd.run_mission is not available")
-    methods = parse_methods(args.method)
     overrides = benchmark_overrides(args)
     config = load_config(args.config)
     if overrides:
         config = with_overrides(config, overrides)
-    out: Path = args.out
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"cannot create output directory {out}: {exc.strerror}") from None
-    missions, sweep_jobs = build_jobs(args, config, methods)
-    # dispatched: the (short) gain sweep, then the missions trial-major (seed 0 of every
-    # method, then seed 1, ...) so that the partial results of an interrupted run stay
-    # paired; the order of the results written does not change
-    dispatch = sorted(range(len(missions)), key=lambda i: (missions[i].index, i))
-    jobs: list[MissionTrial | GainTrial] = [*sweep_jobs, *(missions[i] for i in dispatch)]
+    return config, overrides
+
+
+def _run_streaming(
+    jobs: Sequence[MissionTrial | GainTrial], args: argparse.Namespace, out: Path
+) -> tuple[list[dict[str, Any] | None], float]:
+    """:func:`run_jobs` on ``jobs``, each result appended to ``trials.partial.jsonl`` as it
+    finishes (the file is kept only if the run is interrupted; SIGTERM counts as Ctrl-C).
+    Returns the results in job order (None: unfinished) and the wall time [s]."""
+    import signal
+
     tally = Progress()
     partial = (out / "trials.partial.jsonl").open("w", encoding="utf-8")
 
@@ -750,8 +595,6 @@ def main(args: argparse.Namespace) -> int:
         if "method" in result:
             tally.add(result)
             bar.set_postfix_str(f"grasps {tally.text()}", refresh=False)
-
-    import signal
 
     def on_term(signum: int, frame: Any) -> None:
         raise KeyboardInterrupt
@@ -772,21 +615,25 @@ def main(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
         partial.close()
-    unfinished = sum(r is None for r in results)
-    if not unfinished:
+    if not any(r is None for r in results):
         (out / "trials.partial.jsonl").unlink()
-    wall = time.perf_counter() - wall0
-    sweep_results = [r for r in results[: len(sweep_jobs)] if r is not None]
-    ordered: list[dict[str, Any] | None] = [None] * len(missions)
-    for k, i in enumerate(dispatch):
-        ordered[i] = results[len(sweep_jobs) + k]
-    records = [r for r in ordered if r is not None]
-    sweep = summarise_sweep(sweep_results) if sweep_results else None
-    meta = {
+    return results, time.perf_counter() - wall0
+
+
+def _run_meta(
+    args: argparse.Namespace,
+    config: Any,
+    methods: Sequence[str],
+    overrides: Mapping[str, Any],
+    wall: float,
+    unfinished: int,
+) -> dict[str, Any]:
+    """``summary.json``'s ``meta``: how the benchmark was run."""
+    return {
         "trials_per_method": args.trials,
         "seed": args.seed,
         "last_seed": args.seed + args.trials - 1,
-        "methods": methods,
+        "methods": list(methods),
         "jobs": args.jobs,
         "perception": args.perception,
         "max_time_s": args.max_time if args.max_time is not None else config.mission.max_time,
@@ -798,6 +645,39 @@ def main(args: argparse.Namespace) -> int:
         "interrupted": bool(unfinished),
         "unfinished_jobs": unfinished,
     }
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the trials, write the files, print the table; 0 unless the input was bad."""
+    from pepper_task import run_cmd
+
+    _check(args)
+    if args.report_only:
+        return report_only(args.out, not args.no_plots)
+    if not callable(getattr(run_cmd, "run_mission", None)):
+        raise AppError("pepper_task.run_cmd.run_mission is not available")
+    methods = parse_methods(args.method)
+    config, overrides = _bench_config(args)
+    out: Path = args.out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError(f"cannot create output directory {out}: {exc.strerror}") from None
+    missions, sweep_jobs = build_jobs(args, config, methods)
+    # dispatched: the (short) gain sweep, then the missions trial-major (seed 0 of every
+    # method, then seed 1, ...) so that the partial results of an interrupted run stay
+    # paired; the order of the results written does not change
+    dispatch = sorted(range(len(missions)), key=lambda i: (missions[i].index, i))
+    jobs: list[MissionTrial | GainTrial] = [*sweep_jobs, *(missions[i] for i in dispatch)]
+    results, wall = _run_streaming(jobs, args, out)
+    unfinished = sum(r is None for r in results)
+    sweep_results = [r for r in results[: len(sweep_jobs)] if r is not None]
+    ordered: list[dict[str, Any] | None] = [None] * len(missions)
+    for k, i in enumerate(dispatch):
+        ordered[i] = results[len(sweep_jobs) + k]
+    records = [r for r in ordered if r is not None]
+    sweep = summarise_sweep(sweep_results) if sweep_results else None
+    meta = _run_meta(args, config, methods, overrides, wall, unfinished)
     full = write_outputs(out, records, sweep, meta, methods, plots=not args.no_plots)
     print_table(full)
     crashed = sum(bool(r.get("crashed")) for r in records)

@@ -18,18 +18,18 @@ from __future__ import annotations
 import math
 import re
 from collections import Counter
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from pepper_task.bench.jobs import finite, median
+from trees.stages import METHODS  # the benchmark's report order (one definition)
+
 #: Two-sided 95 % standard normal quantile.
 Z_95 = 1.959963984540054
-
-#: Benchmark methods in report order, with the thesis column each one stands for.
-METHODS: tuple[str, ...] = ("pbvs6", "pbvs5", "openloop")
 
 
 @dataclass(frozen=True)
@@ -89,23 +89,6 @@ def wilson_interval(successes: int, trials: int, z: float = Z_95) -> tuple[float
     lo = 0.0 if successes == 0 else max(0.0, centre - half)  # exact at the ends (rounding)
     hi = 1.0 if successes == trials else min(1.0, centre + half)
     return lo, hi
-
-
-def finite(values: Iterable[Any]) -> list[float]:
-    """The values that are finite numbers (None, NaN, inf and non-numbers dropped)."""
-    out = []
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            continue
-        if math.isfinite(v):
-            out.append(float(v))
-    return out
-
-
-def median(values: Iterable[Any]) -> float | None:
-    """Median of the finite values, None when there are none."""
-    v = finite(values)
-    return float(np.median(v)) if v else None
 
 
 def stage_time(trial: Mapping[str, Any], stage: str) -> float | None:
@@ -450,31 +433,9 @@ def binned_success(
     return out
 
 
-def write_plots(
-    out: Path,
-    trials: Sequence[Mapping[str, Any]],
-    summary: Mapping[str, Mapping[str, Any]],
-    calibration_unit: str = "mm",
-) -> list[str]:
-    """Success rates with CI bars, time-to-grasp distribution, success against calibration
-    error; PNG files in ``out``, returns their paths."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    def save(fig: Any, name: str) -> str:
-        fig.tight_layout()
-        path = out / name
-        fig.savefig(path, dpi=100)
-        plt.close(fig)
-        return str(path)
-
+def _plot_success_rates(ax: Any, summary: Mapping[str, Mapping[str, Any]]) -> None:
+    """Success rate per method, grasp and delivery, Wilson 95 % bars, the thesis's rate."""
     methods = list(summary)
-    paths: list[str] = []
-
-    # 1. success rate per method, grasp and delivery, with Wilson 95 % bars and the thesis rate
-    fig, ax = plt.subplots(figsize=(7, 4))
     xs = np.arange(len(methods))
     for k, (key, label) in enumerate((("grasp", "grasp"), ("delivery", "delivery"))):
         rates = np.array([summary[m][f"{key}_success_rate"] for m in methods])
@@ -503,10 +464,12 @@ def write_plots(
     ax.set_ylabel("success rate (95% Wilson CI)")
     ax.legend(fontsize=8)
     ax.set_title("Mission success per method")
-    paths.append(save(fig, "success_rate.png"))
 
-    # 2. time to grasp of the successful grasps
-    fig, ax = plt.subplots(figsize=(7, 4))
+
+def _plot_time_to_grasp(
+    ax: Any, trials: Sequence[Mapping[str, Any]], methods: Sequence[str]
+) -> None:
+    """Time to grasp of the successful grasps, a box and the points per method."""
     data = [
         finite(t.get("time_to_grasp_s") for t in trials if t["method"] == m and t["grasp_success"])
         for m in methods
@@ -522,10 +485,12 @@ def write_plots(
     ax.set_xlim(-0.6, len(methods) - 0.4)
     ax.set_ylabel("time to grasp [s, simulated]")
     ax.set_title("Time to grasp (successful grasps)")
-    paths.append(save(fig, "time_to_grasp.png"))
 
-    # 3. grasp success against the calibration error of the controller's model
-    fig, ax = plt.subplots(figsize=(7, 4))
+
+def _plot_success_vs_calibration(
+    ax: Any, trials: Sequence[Mapping[str, Any]], methods: Sequence[str], unit: str
+) -> None:
+    """Grasp success against the calibration error of the controller's model (quartiles)."""
     for m in methods:
         mine = [t for t in trials if t["method"] == m and finite([t.get("calibration_error")])]
         if not mine:
@@ -538,10 +503,42 @@ def write_plots(
         ci = np.array([wilson_interval(b[1], b[2]) for b in bins])
         yerr = np.clip([rate - ci[:, 0], ci[:, 1] - rate], 0.0, None)
         ax.errorbar(cx, rate, yerr=yerr, marker="o", capsize=3, label=m)
-    ax.set_xlabel(f"calibration error: hand position at the camera [{calibration_unit}]")
+    ax.set_xlabel(f"calibration error: hand position at the camera [{unit}]")
     ax.set_ylabel("grasp success rate (quartile bins)")
     ax.set_ylim(-0.05, 1.05)
     ax.legend(fontsize=8)
     ax.set_title("Grasp success against calibration error")
-    paths.append(save(fig, "success_vs_calibration.png"))
+
+
+def write_plots(
+    out: Path,
+    trials: Sequence[Mapping[str, Any]],
+    summary: Mapping[str, Mapping[str, Any]],
+    calibration_unit: str = "mm",
+) -> list[str]:
+    """Success rates with CI bars, time-to-grasp distribution, success against calibration
+    error; PNG files in ``out``, returns their paths."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    methods = list(summary)
+    plots = (
+        ("success_rate.png", lambda ax: _plot_success_rates(ax, summary)),
+        ("time_to_grasp.png", lambda ax: _plot_time_to_grasp(ax, trials, methods)),
+        (
+            "success_vs_calibration.png",
+            lambda ax: _plot_success_vs_calibration(ax, trials, methods, calibration_unit),
+        ),
+    )
+    paths: list[str] = []
+    for name, draw in plots:
+        fig, ax = plt.subplots(figsize=(7, 4))
+        draw(ax)
+        fig.tight_layout()
+        path = out / name
+        fig.savefig(path, dpi=100)
+        plt.close(fig)
+        paths.append(str(path))
     return paths

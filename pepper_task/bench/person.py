@@ -6,15 +6,18 @@ episodes of the MuJoCo world, one after the other in the same worker:
 
 1. **follow** (``sim.world.World``, ``--duration`` s): the robot searches by turning in place
    until the tracker has a person, then runs the follow servo on the tracked person
-   (:class:`pepper_task.person_follower.PersonFollower`: depth camera ->
+   with the mission's own stage-6 modules (:class:`MissionFollower`: the person target
+   :class:`perception.person_target.PersonTarget` -- depth camera ->
    :class:`perception.people.PeopleDetector` -> :class:`perception.people_tracker.PeopleTracker`
-   -> :class:`servo.follow.FollowServo`, ``Z* = 1.2 m``, thesis A.5). No arm, no box: this
-   episode measures perception and following alone, at a constant ``Z*``.
-2. **deliver** (the mission's world, :func:`pepper_task.run_cmd.make_world`): the box is
+   -- and the hand-over law :class:`servo.handover.HandoverFollowLaw`, ``Z* = 1.2 m``, thesis
+   A.5, then the approach to the hand-over distance once the person stands still in zone 1;
+   the person search while nobody is visible). No arm, no box: this episode measures
+   perception and following alone.
+2. **deliver** (the mission's world, :func:`pepper_task.mission.make_world`): the box is
    grasped and lifted by :func:`pepper_task.scripted.scripted_grasp` (set-up, reads the simulator's
    truth), the head is put where stages 1-5 leave it, then the mission's own ``6 Deliver``
    subtree (:func:`trees.mission.build_mission_tree`, its last stage) runs on the stage-6
-   modules of :func:`pepper_task.delivery.build_delivery_modules` with the mission's
+   modules of :func:`pepper_task.wiring.build_mission` with the mission's
    ``[delivery]`` and ``[tree]`` settings, until it ends or its stage timeout. The simulated
    person takes the box when it is released within reach (:class:`sim.handover.PersonHandover`).
 
@@ -28,7 +31,9 @@ Measured against the simulator's truth (allowed here, in a benchmark):
   a detection lies within 0.3 m of the true person, over all such frames;
 - ``position_err_m_median`` (follow): median horizontal error of those detections [m];
 - ``follow_distance_err_m_median`` (follow): median ``|d - Z*|`` once the servo first
-  converged [m]; ``follow_distance_err_m_max``: the largest of them over every trial [m];
+  converged in the law's current phase, ``Z*`` that phase's (1.2 m following, the hand-over
+  distance in the approach) [m]; ``follow_distance_err_m_max``: the largest of them over every
+  trial [m];
 - ``min_distance_m`` (follow): smallest true robot-person distance while following [m];
 - ``delivery_success_rate`` (deliver): trials whose box ended with the person (taken by the
   person and held there, above ``HandoverConfig.min_height``, not on the floor) over all
@@ -55,14 +60,15 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from core.errors import ConfigError
+from pepper_task.bench.jobs import median, run_jobs
 
 HELP = "measure people detection, person following and box delivery in the simulated world"
 
@@ -112,44 +118,137 @@ def _in_view(bMp: np.ndarray, bMc: np.ndarray, half_fov: float) -> bool:
     return abs(math.atan2(p_c[0], p_c[2])) + math.atan2(0.35, d) < half_fov
 
 
+@dataclass(frozen=True)
+class FollowStep:
+    """One control step of :class:`MissionFollower`."""
+
+    status: str  # "searching", "not_found", or the law's "<phase>:<servo status>[:coasting]"
+    reason: str
+    base_velocity: tuple[float, float, float]  # (vx [m/s], vy [m/s], wz [rad/s]) to apply
+    joint_velocities: dict[str, float]  # head [rad/s] to apply
+    observation: Any  # perception.person_target.PersonObservation
+    detection: Any = None  # PeopleDetectionResult of a depth frame processed in this step
+    desired_distance_m: float = math.nan  # [m] Z* of the law's phase (NaN while searching)
+    converged: bool = False
+
+    @property
+    def failed(self) -> bool:
+        """True once the search is exhausted (nobody found)."""
+        return self.status == "not_found"
+
+
+class MissionFollower:
+    """The mission's stage-6 following without its tree: the person target, the hand-over law
+    and the person search of :func:`pepper_task.wiring.build_delivery`, composed as the
+    ``6 Deliver`` subtree composes them.
+
+    Each new bottom-camera frame clocks the target (``TrackPerson``); while it is "visible"
+    the law steps on its ``cMp`` (``FollowPerson``), otherwise the search turns the base
+    (``Search``), exhausted after ``DeliveryConfig.search_turns`` turns (``not_found``). The
+    caller applies the twist and the head velocities.
+    """
+
+    def __init__(self, robot: Any, model: Any, config: Any = None) -> None:
+        from pepper_task.wiring import build_delivery
+        from servo.handover import DeliveryConfig
+        from servo.motion_config import MotionsConfig
+
+        self.robot = robot
+        cfg = config if config is not None else DeliveryConfig()
+        stage6 = build_delivery(robot, model, cfg, MotionsConfig())
+        self.target, self.law, self.search = (
+            stage6.person_tracker,
+            stage6.follow,
+            stage6.person_search,
+        )
+        self._seq = -1
+        self._search_since: float | None = None
+
+    def step(self) -> FollowStep:
+        """One control step (see the class docstring)."""
+        robot = self.robot
+        frame = robot.camera_frame("CameraBottom")
+        detection = None
+        if frame is not None and frame.seq != self._seq:
+            self._seq = frame.seq
+            self.target.track(frame.image, frame.intrinsics, frame.stamp)
+            detection = self.target.detection
+        obs = self.target.last
+        if obs.status == "visible":
+            self._search_since = None
+            out = self.law.step(obs.cMp)
+            return FollowStep(
+                self.law.last_status,
+                obs.reason,
+                tuple(out.base_velocity),  # type: ignore[arg-type]
+                dict(out.joint_velocities),
+                obs,
+                detection,
+                self.law.servo.config.desired_distance_m,
+                bool(out.converged),
+            )
+        if self._search_since is None:
+            self._search_since = float(robot.time)
+        elapsed = float(robot.time) - self._search_since
+        names = list(self.search.joint_names)
+        q = dict(zip(names, (float(v) for v in robot.joint_positions(names))))
+        cmd = self.search.step(elapsed, q)
+        status = "not_found" if cmd.done else "searching"
+        why = f"{obs.reason}; searched for {elapsed:.2f} s"
+        return FollowStep(
+            status, why, tuple(cmd.base_velocity), dict(cmd.joint_velocities), obs, detection
+        )  # type: ignore[arg-type]
+
+
 def run_follow_trial(
-    seed: int, scenario: str, duration: float, blind: bool = False
+    seed: int,
+    scenario: str,
+    duration: float,
+    blind: bool = False,
+    config_path: Path | None = None,
 ) -> dict[str, Any]:
     """Follow-only episode of ``duration`` [s]; returns the raw measurements.
 
-    ``blind``: the person walks their path without giving way to the robot."""
+    ``blind``: the person walks their path without giving way to the robot. The follower is
+    the mission's (:class:`MissionFollower`, the ``[delivery]`` settings of ``config_path``)
+    on the controller's model, drawn as ``pepper-task run`` draws it.
+    """
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()  # a spawned worker imports mujoco afresh
-    from pepper_task.person_follower import PersonFollower
+    from pepper_task.config import load_config
+    from pepper_task.mission import controller_calibration
+    from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.person import YieldConfig
     from sim.robot import SimRobot
     from sim.world import World, WorldConfig
 
+    config = load_config(config_path)
     world = World(
         WorldConfig(seed=seed, person=scenario, person_yield=YieldConfig(enabled=not blind))
     )
     try:
         robot = SimRobot(world)
         truth = GroundTruth(world)
-        follower = PersonFollower(robot)
-        servo = follower.servo
+        model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
+        follower = MissionFollower(robot, model, config.delivery.delivery_config())
         in_view = hits = 0
         pos_err: list[float] = []
         follow_err: list[float] = []
         distances: list[float] = []
-        converged_once = False
+        phase, converged_once = "", False  # the law's phase; converged since entering it
         final_status, final_reason = "searching", ""
         K = robot.camera_intrinsics("CameraDepth")
         half_fov = math.atan(min(K.u0, K.width - K.u0) / K.px)  # [rad]
         while robot.time < duration:
-            bMc = truth.relative("b", "c_depth")
-            out = follower.step(bMc)
+            bMcz = truth.relative("b", "c_depth")  # evaluation only
+            out = follower.step()
+            robot.set_joint_velocities(out.joint_velocities)
             robot.set_base_velocity(*out.base_velocity)
             final_status, final_reason = out.status, out.reason
             bMp = truth.bMp
-            if out.detection is not None and _in_view(bMp, bMc, half_fov):
+            if out.detection is not None and _in_view(bMp, bMcz, half_fov):
                 in_view += 1
                 errs = [
                     float(np.hypot(*(d.position_b[:2] - bMp[:2, 3])))
@@ -158,12 +257,15 @@ def run_follow_trial(
                 if errs and min(errs) < 0.3:
                     hits += 1
                     pos_err.append(min(errs))
-            if out.command is not None:
+            if out.observation.status == "visible":
                 d_true = float(np.hypot(bMp[0, 3], bMp[1, 3]))
                 distances.append(d_true)
-                converged_once = converged_once or out.command.converged
+                now_phase = out.status.split(":")[0]
+                converged_once = now_phase == phase and converged_once
+                phase = now_phase
+                converged_once = converged_once or out.status.endswith(":converged")
                 if converged_once:
-                    follow_err.append(abs(d_true - servo.config.desired_distance_m))
+                    follow_err.append(abs(d_true - out.desired_distance_m))
             robot.advance()
         robot.stop()
     finally:
@@ -177,6 +279,23 @@ def run_follow_trial(
         "final_status": final_status,
         "final_reason": final_reason,
     }
+
+
+def _delivery_modules(robot: Any, truth: Any, config: Any, seed: int) -> Any:
+    """The mission's modules for the delivery episode: the controller's model drawn as
+    ``pepper-task run`` draws it, the labelled truth test-mode box and hand trackers of the
+    grasp watch (its reference: the scripted grasp, taken at the first comparison) and a
+    real box tracker for the release check."""
+    from pepper_task.mission import controller_calibration, release_box_tracker
+    from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
+    from pepper_task.wiring import Settings, Trackers, build_mission, with_scripted_grasp_reference
+    from servo.kinematics import KinematicModel
+
+    model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
+    settings = Settings.of(config)
+    release = release_box_tracker(settings.delivery, "real", truth)
+    trackers = Trackers(TruthBoxTracker(truth), TruthHandTracker(truth), release)
+    return with_scripted_grasp_reference(build_mission(robot, model, settings, trackers))
 
 
 def run_delivery_trial(
@@ -199,12 +318,8 @@ def run_delivery_trial(
 
     from behaviours.common import reset_blackboard
     from pepper_task.config import load_config
-    from pepper_task.delivery import build_delivery_modules
-    from pepper_task.modules import VisionGraspMonitor, build_modules
-    from pepper_task.run_cmd import controller_calibration, make_world, release_box_tracker
+    from pepper_task.mission import make_world
     from pepper_task.scripted import scripted_grasp
-    from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
-    from servo.kinematics import KinematicModel
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
@@ -224,23 +339,7 @@ def run_delivery_trial(
         handover = PersonHandover(world)
         grasp = scripted_grasp(robot, truth)  # set-up: the box lifted in the right hand
         robot.teleport(dict(getattr(config.servo, "head_posture", ())))  # after stages 1-5
-        # the controller's model, drawn as pepper-task run draws it
-        model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
-        mission = build_modules(
-            robot, model, config.servo, TruthBoxTracker(truth), TruthHandTracker(truth)
-        )
-        delivery_cfg = config.delivery.delivery_config()
-        delivery = build_delivery_modules(
-            robot,
-            model,
-            box_tracker=release_box_tracker(delivery_cfg, "real", truth),
-            config=delivery_cfg,
-        )
-        # the grasp watch's reference: the scripted grasp, taken at the first comparison
-        modules = delivery.into(
-            mission.modules, grasp_monitor=VisionGraspMonitor(oMhd=None, box=mission.box)
-        )
-        tree = build_mission_tree(modules, tree_cfg)
+        tree = build_mission_tree(_delivery_modules(robot, truth, config, seed), tree_cfg)
         stage6 = next(c for c in tree.children if c.name == "6 Deliver")
         reset_blackboard()
         stage6.setup_with_descendants()
@@ -285,7 +384,7 @@ def run_trial(
     blind: bool = False,
 ) -> dict[str, Any]:
     """One trial: the follow episode, then the delivery episode, of the same seed."""
-    follow = run_follow_trial(seed, scenario, duration, blind)
+    follow = run_follow_trial(seed, scenario, duration, blind, config_path)
     deliver = run_delivery_trial(seed, scenario, config_path, deliver_time, blind)
     return {"seed": seed, "scenario": scenario, **follow, **deliver}
 
@@ -294,9 +393,9 @@ def _trial_job(job: tuple[int, str, float, Path | None, float | None, bool]) -> 
     return run_trial(*job)
 
 
-def _median(values: Iterable[float]) -> float:
-    v = [x for x in values if math.isfinite(x)]
-    return float(np.median(v)) if v else math.nan
+def _nan_median(values: Iterable[float]) -> float:
+    """Median of the finite values, NaN when there are none (the JSON writes null)."""
+    return median(values, empty=math.nan)  # type: ignore[return-value]
 
 
 def _finite_max(values: Iterable[float]) -> float:
@@ -324,12 +423,12 @@ def summarize(trials: Sequence[dict[str, Any]], meta: dict[str, Any]) -> dict[st
     return {
         **{k: meta[k] for k in ("trials", "seed", "duration_s") if k in meta},
         "detection_rate": detected / in_view if in_view else 0.0,
-        "position_err_m_median": _median(e for t in trials for e in t["position_err_m"]),
-        "follow_distance_err_m_median": _median(e for t in trials for e in t["follow_err_m"]),
+        "position_err_m_median": _nan_median(e for t in trials for e in t["position_err_m"]),
+        "follow_distance_err_m_median": _nan_median(e for t in trials for e in t["follow_err_m"]),
         "follow_distance_err_m_max": _finite_max(e for t in trials for e in t["follow_err_m"]),
         "min_distance_m": _finite_min(t["min_distance_m"] for t in trials),
         "delivery_success_rate": len(delivered) / n,
-        "delivery_time_s_median": _median(t["deliver_time_s"] for t in delivered),
+        "delivery_time_s_median": _nan_median(t["deliver_time_s"] for t in delivered),
         "delivery_min_distance_m": _finite_min(t["deliver_min_distance_m"] for t in trials),
         "deliver_stage_success_rate": sum(t["deliver_status"] == "SUCCESS" for t in trials) / n,
         "boxes_on_floor": sum(bool(t["box_on_floor"]) for t in trials),
@@ -366,7 +465,7 @@ def _meta(args: argparse.Namespace) -> dict[str, Any]:
             "box and hand trackers; grasp reference = the scripted grasp"
         ),
         "release_check": (
-            "the retract confirms the release by vision (pepper_task.delivery.ConfirmedRetract) "
+            "the retract confirms the release by vision (perception.release_check.ReleaseCheck) "
             "with a real box tracker on CameraTop, as pepper-task run wires stage 6"
         ),
     }
@@ -389,8 +488,8 @@ def _print_trial(i: int, t: dict[str, Any]) -> None:
     print(
         f"trial {i} seed {t['seed']} {t['scenario']:9s} "
         f"detected {t['frames_detected']}/{t['frames_in_view']} "
-        f"pos_err_med {_median(t['position_err_m']):.3f} m "
-        f"follow_err_med {_median(t['follow_err_m']):.3f} m "
+        f"pos_err_med {_nan_median(t['position_err_m']):.3f} m "
+        f"follow_err_med {_nan_median(t['follow_err_m']):.3f} m "
         f"min_d {t['min_distance_m']:.2f} m | "
         f"delivered {t['delivered']} in {t['deliver_time_s']:.1f} s "
         f"min_d {t['deliver_min_distance_m']:.2f} m box_z {t['box_z_m']:.2f} m "
@@ -417,8 +516,6 @@ def main(args: argparse.Namespace) -> int:
 
         load_config(args.config)  # bad files fail here with one line, before any trial
     scenarios = _scenarios(args.scenarios)
-    from tqdm import tqdm
-
     jobs = [
         (
             args.seed + i,
@@ -430,23 +527,10 @@ def main(args: argparse.Namespace) -> int:
         )
         for i in range(args.trials)
     ]
-    bar = tqdm(total=len(jobs), desc="person trials", file=sys.stderr, smoothing=0)
-    try:
-        if args.jobs == 1 or len(jobs) == 1:
-            trials = []
-            for j in jobs:
-                trials.append(_trial_job(j))
-                bar.update()
-        else:
-            import multiprocessing as mp
-
-            with mp.get_context("spawn").Pool(min(args.jobs, len(jobs))) as pool:
-                trials = []
-                for t in pool.imap(_trial_job, jobs):  # results in job order
-                    trials.append(t)
-                    bar.update()
-    finally:
-        bar.close()
+    # results in job order; one spawned process per trial unless there is one worker
+    trials = run_jobs(
+        _trial_job, jobs, args.jobs, desc="person trials", isolate=min(args.jobs, len(jobs)) > 1
+    )
     for i, trial in enumerate(trials):
         _print_trial(i, trial)
     summary = summarize(trials, _meta(args))

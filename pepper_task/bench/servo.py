@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from core.errors import ConfigError
+from pepper_task.bench.jobs import median, run_jobs
 from servo.config import (
     TUNED_HAND_GAIN,
     AdaptiveGainConfig,
@@ -395,11 +396,6 @@ def _trial_job(job: tuple[str, str, TrialConfig]) -> tuple[str, str, dict]:
     return config_name, gain_name, run_hand_trial(trial, gain_name)
 
 
-def _median(values: Sequence[float | None]) -> float | None:
-    v = [x for x in values if x is not None and math.isfinite(x)]
-    return float(np.median(v)) if v else None
-
-
 def summarise(trials: Sequence[dict]) -> dict:
     """Aggregate the trials of one (DOF set, gain set)."""
     n = len(trials)
@@ -407,18 +403,18 @@ def summarise(trials: Sequence[dict]) -> dict:
     return {
         "trials": n,
         "convergence_rate": sum(bool(t["converged"]) for t in trials) / n if n else 0.0,
-        "median_time_to_1mm_1deg_s": _median([t["time_to_1mm_1deg_s"] for t in trials]),
+        "median_time_to_1mm_1deg_s": median([t["time_to_1mm_1deg_s"] for t in trials]),
         "table_threshold_rate": sum(t["time_to_table_threshold_s"] is not None for t in trials) / n
         if n
         else 0.0,
-        "median_time_to_table_threshold_s": _median(
+        "median_time_to_table_threshold_s": median(
             [t["time_to_table_threshold_s"] for t in trials]
         ),
         "peak_joint_velocity_ratio": max(
             (t["peak_joint_velocity_ratio"] for t in trials), default=0.0
         ),
-        "median_final_t_m": _median([t["final_t_m"] for t in trials]),
-        "median_final_r_deg": _median([t["final_r_deg"] for t in trials]),
+        "median_final_t_m": median([t["final_t_m"] for t in trials]),
+        "median_final_r_deg": median([t["final_r_deg"] for t in trials]),
         "max_residual_velocity": max((t["residual_velocity"] for t in trials), default=0.0),
         "grasp_rate": sum(grasps) / len(grasps) if grasps else None,
         "per_trial": list(trials),
@@ -450,8 +446,6 @@ def _fmt(v: float | None, spec: str = ".2f") -> str:
 
 
 def main(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
     if args.trials < 1 or args.jobs < 1:
         raise ConfigError("--trials and --jobs must be >= 1")
     configs = [c.strip() for c in args.configs.split(",") if c.strip()]
@@ -477,18 +471,8 @@ def main(args: argparse.Namespace) -> int:
         for i in range(args.trials)
     ]
     results: dict[str, dict[str, list[dict]]] = {c: {g: [] for g in gains} for c in configs}
-    if args.jobs == 1:
-        done = (_trial_job(j) for j in jobs)
-        for c, g, r in tqdm(done, total=len(jobs), desc="servo trials"):
-            results[c][g].append(r)
-    else:
-        import multiprocessing as mp
-
-        with mp.get_context("spawn").Pool(args.jobs) as pool:
-            for c, g, r in tqdm(
-                pool.imap_unordered(_trial_job, jobs), total=len(jobs), desc="servo trials"
-            ):
-                results[c][g].append(r)
+    for c, g, r in run_jobs(_trial_job, jobs, args.jobs, "servo trials", args.jobs > 1):
+        results[c][g].append(r)
     report: dict = {}
     print(
         f"{'config':7s} {'gain':10s} {'conv':>5s} {'t_1mm1deg':>9s} {'table':>5s} "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import py_trees
 import pytest
-from py_trees.common import Access, Status
+from py_trees.common import Status
 from tree_fakes import (
     ARM,
     BOX_TRACKING,
@@ -20,7 +20,7 @@ from tree_fakes import (
 
 from behaviours import keys
 from behaviours.box_tracked import BoxTracked
-from behaviours.common import BehavioursError, reset_blackboard
+from behaviours.common import BehavioursError
 from behaviours.follow_person import FollowPerson
 from behaviours.markers_visible import MarkersVisible
 from behaviours.monitor_grasp import MonitorGrasp
@@ -32,15 +32,6 @@ from behaviours.servo_hand import ServoHand
 from behaviours.set_hand import SetHand
 
 R, S, F = Status.RUNNING, Status.SUCCESS, Status.FAILURE
-
-
-@pytest.fixture
-def board() -> py_trees.blackboard.Client:
-    reset_blackboard()
-    client = py_trees.blackboard.Client(name="test-writer")
-    for key in keys.ALL_KEYS:
-        client.register_key(key, access=Access.WRITE)
-    return client
 
 
 def box_tracked(board: py_trees.blackboard.Client, cMo: np.ndarray | None = None) -> None:

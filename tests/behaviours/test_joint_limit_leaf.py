@@ -13,33 +13,25 @@ the measured poses are ``cMo`` fixed and ``cMh = FK(camera, hand markers, q)``.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Access, Status
-from tree_fakes import FakeRobot
+from tree_fakes import FakeRobot, ModelRobot
 
 from behaviours import keys
 from behaviours.common import reset_blackboard
 from behaviours.servo_hand import ServoHand
 from core.model import ARM_JOINTS, CAMERA_FRAME, HAND_FRAME
 from pepper_task.config import Config
-from pepper_task.modules import hand_servo_config, top_grasp_oMhd
+from pepper_task.wiring import hand_servo_config
+from servo.grasp import top_grasp_oMhd
 from servo.kinematics import KinematicModel
 from servo.laws import HandLaw
 
 ELBOW = "RElbowRoll"
-
-
-class ModelRobot(FakeRobot):
-    """FakeRobot with every joint of the model; joint velocities integrated at 20 Hz."""
-
-    def __init__(self, model: KinematicModel, q0: Mapping[str, float]) -> None:
-        super().__init__()
-        self.q = {name: 0.0 for name in model.joint_names}
-        self.q.update(q0)
 
 
 @pytest.fixture(scope="module")

@@ -131,7 +131,7 @@ def test_track_box_waits_for_the_first_frame() -> None:
 
 def test_track_box_tracker_error_is_a_failure() -> None:
     class Broken:
-        def process(self, image, intrinsics, stamp):
+        def track(self, image, intrinsics, stamp):
             raise PepperTaskError("model file unreadable")
 
     robot = FakeRobot()

@@ -107,6 +107,15 @@ class FakeRobot:
         return all(v == 0.0 for v in self.joint_cmd.values()) and self.base_cmd == (0.0, 0.0, 0.0)
 
 
+class ModelRobot(FakeRobot):
+    """FakeRobot with every joint of a kinematic model; joint velocities integrated at 20 Hz."""
+
+    def __init__(self, model: object, q0: Mapping[str, float]) -> None:
+        super().__init__()
+        self.q = {name: 0.0 for name in model.joint_names}  # type: ignore[attr-defined]
+        self.q.update(q0)
+
+
 class Timeline:
     """A value that changes at scheduled sim times."""
 
@@ -168,7 +177,7 @@ class FakeBoxTracker(Timeline):
         super().__init__(value)
         self.stamps: list[float] = []
 
-    def process(self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float) -> BoxObs:
+    def track(self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float) -> BoxObs:
         self.stamps.append(stamp)
         return self.at(stamp)  # type: ignore[return-value]
 
@@ -188,13 +197,7 @@ class FakePersonTracker(Timeline):
         super().__init__(value)
         self.stamps: list[float] = []
 
-    def track(
-        self,
-        image: np.ndarray,
-        intrinsics: CameraIntrinsics,
-        stamp: float,
-        depth: np.ndarray | None = None,
-    ) -> PersonObs:
+    def track(self, image: np.ndarray, intrinsics: CameraIntrinsics, stamp: float) -> PersonObs:
         self.stamps.append(stamp)
         return self.at(stamp)  # type: ignore[return-value]
 
@@ -230,6 +233,10 @@ class FakeServo:
         self.nan_after = nan_after
         self.t0, self.theta0, self.rate = t0, theta0, rate
         self.calls: list[tuple[object, ...]] = []
+        self.resets = 0  # reset() calls (the leaf's initialise)
+
+    def reset(self) -> None:
+        self.resets += 1
 
     def step(self, *args: object) -> ServoOut:
         i = len(self.calls)  # 0-based index of this call

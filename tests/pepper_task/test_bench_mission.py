@@ -12,14 +12,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pepper_task.bench import jobs as bench_jobs
 from pepper_task.bench import mission
+from pepper_task.bench.jobs import median
 from pepper_task.bench.mission_report import (
     THESIS_TABLE_8_1,
     Z_95,
     binned_success,
     markdown_report,
     markdown_table,
-    median,
     summarise,
     summarise_method,
     wilson_interval,
@@ -193,9 +194,9 @@ def test_markdown_report_has_gain_sweep_against_table_7_1() -> None:
 
 def test_run_jobs_in_order_and_independent_of_scheduling() -> None:
     jobs = [(m, s) for m in ("pbvs6", "openloop") for s in range(3)]
-    here = mission.run_jobs(fake_trial, jobs, 1, isolate=False, progress=False)
+    here = bench_jobs.run_jobs(fake_trial, jobs, 1, isolate=False, progress=False)
     seen: list[str] = []
-    spawned = mission.run_jobs(
+    spawned = bench_jobs.run_jobs(
         fake_trial, jobs, 2, on_result=lambda r, bar: seen.append(r["method"]), progress=False
     )
     assert spawned == here
@@ -223,18 +224,18 @@ def test_run_jobs_turns_raising_and_dying_workers_into_crash_records() -> None:
         crashes.append((job, message))
         return {"method": job[0], "seed": job[1], "crashed": True}
 
-    out = mission.run_jobs(flaky_trial, jobs, 2, on_crash=on_crash, progress=False)
+    out = bench_jobs.run_jobs(flaky_trial, jobs, 2, on_crash=on_crash, progress=False)
     assert [r["seed"] for r in out] == [0, 1, 2, 3]
     assert out[0] == fake_trial(jobs[0]) and out[3] == fake_trial(jobs[3])
     assert out[1]["crashed"] and out[2]["crashed"]
     messages = dict(crashes)
     assert messages[("pbvs6", 1)] == "RuntimeError: tracker exploded"
     assert messages[("pbvs6", 2)] == "worker died (exit code 3)"
-    here = mission.run_jobs(flaky_trial, jobs[:2], 1, isolate=False, on_crash=on_crash,
+    here = bench_jobs.run_jobs(flaky_trial, jobs[:2], 1, isolate=False, on_crash=on_crash,
                             progress=False)  # fmt: skip
     assert here[1] == {"method": "pbvs6", "seed": 1, "crashed": True}
     with pytest.raises(mission.PepperTaskError, match="job 1 failed: RuntimeError"):
-        mission.run_jobs(flaky_trial, jobs[:2], 2, progress=False)
+        bench_jobs.run_jobs(flaky_trial, jobs[:2], 2, progress=False)
 
 
 def test_crash_records_count_as_failures() -> None:
@@ -393,7 +394,7 @@ def test_calibration_error_is_the_hand_error_at_the_camera() -> None:
     """Zero for an exact model, ~linear in the calibration scale (small errors), and the
     trial record recognises run_mission's calibration draw."""
     from pepper_task.config import Config, with_overrides
-    from pepper_task.run_cmd import calibration_summary
+    from pepper_task.report import calibration_summary
     from servo.kinematics import CalibrationError
 
     cfg = Config()
@@ -487,13 +488,15 @@ def test_interrupt_keeps_the_finished_results_and_ends_the_workers() -> None:
         raise KeyboardInterrupt
 
     jobs = [("pbvs5", s) for s in range(4)]
-    out = mission.run_jobs(fake_trial, jobs, 2, on_result=stop, progress=False, interruptible=True)
+    out = bench_jobs.run_jobs(
+        fake_trial, jobs, 2, on_result=stop, progress=False, interruptible=True
+    )
     assert sum(r is not None for r in out) == 1
     done = next(r for r in out if r is not None)
     assert done == fake_trial(("pbvs5", done["seed"]))
     assert mp.active_children() == []
     with pytest.raises(KeyboardInterrupt):
-        mission.run_jobs(fake_trial, jobs[:1], 1, isolate=False, on_result=stop, progress=False)
+        bench_jobs.run_jobs(fake_trial, jobs[:1], 1, isolate=False, on_result=stop, progress=False)
 
 
 def test_plots_with_all_and_no_successes(tmp_path: Path) -> None:

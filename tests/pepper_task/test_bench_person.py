@@ -83,7 +83,7 @@ def test_one_short_trial_delivers_to_a_standing_person(tmp_path: Path, capsys) -
     args = argparse.Namespace(
         trials=1,
         seed=0,
-        duration=4.0,
+        duration=8.0,  # the person search turns at 0.4 rad/s: 4 s did not reach the person
         deliver_time=60.0,
         config=None,
         out=out,

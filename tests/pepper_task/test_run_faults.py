@@ -99,11 +99,13 @@ def test_nan_pose_from_the_tracker_is_a_lost_box_and_recovered(tmp_path: Path) -
     state: dict[str, Any] = {}
 
     class NanOnce:
-        def __init__(self, inner: Any, robot: Any) -> None:
-            self.inner, self.robot = inner, robot
+        """The box tracker's ``track``, with a NaN pose for 0.5 s."""
 
-        def process(self, image: Any, intrinsics: Any, stamp: float) -> Any:
-            obs = self.inner.process(image, intrinsics, stamp)
+        def __init__(self, track: Any, robot: Any) -> None:
+            self.inner, self.robot = track, robot
+
+        def __call__(self, image: Any, intrinsics: Any, stamp: float) -> Any:
+            obs = self.inner(image, intrinsics, stamp)
             if 2.5 <= self.robot.time < 3.0 and obs.status == "tracking":
                 state["injected"] = state.get("injected", 0) + 1
                 return type(
@@ -112,13 +114,10 @@ def test_nan_pose_from_the_tracker_is_a_lost_box_and_recovered(tmp_path: Path) -
                 )()  # fmt: skip
             return obs
 
-        def reset(self) -> None:
-            self.inner.reset()
-
     def inject(root: Any, tick: int, ctx: dict[str, Any]) -> None:
         box = ctx["mission"].box
-        if not isinstance(box.tracker, NanOnce):
-            box.tracker = NanOnce(box.tracker, ctx["robot"])
+        if not isinstance(box.track, NanOnce):
+            box.track = NanOnce(box.track, ctx["robot"])
 
     report = run_mission(Config(), seed=3, out=out, gif=False, max_time=20.0, on_tick=inject)
     ticks = _ticks(out)
@@ -215,7 +214,7 @@ def test_person_lost_while_following_searches_then_fails_cleanly(tmp_path: Path)
             use_path(ctx["world"], PersonPath(((-40.0, 40.0, 0.0),)))
             state["gone"] = t
         if "gone" in state and "coast_at" not in state:
-            if ctx["delivery"].follow.last_status.endswith(":coasting"):
+            if ctx["mission"].modules.follow.last_status.endswith(":coasting"):
                 state["coast_at"] = t
         if "coast_at" in state and t >= state["coast_at"] + 0.6 and "odo" not in state:
             state["odo"] = np.asarray(ctx["robot"].base_odometry(), dtype=float)[:2]

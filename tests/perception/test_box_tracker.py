@@ -24,7 +24,7 @@ def run_sequence(bw: BoxWorld) -> tuple[list, list[BoxObservation]]:
     frames, obs = [], []
     for f in world_sequence(bw, 96, seed=3):
         frames.append(f)
-        obs.append(tracker.process(f.image, bw.K, f.stamp))
+        obs.append(tracker.track(f.image, bw.K, f.stamp))
     return frames, obs
 
 
@@ -89,13 +89,13 @@ def test_not_in_view_then_recovery(bw: BoxWorld) -> None:
     random_placement(bw, rng)
     tracker = BoxTracker(bw.box_model)
     on = bw.robot.joint_positions(("HeadYaw", "HeadPitch"))
-    assert tracker.process(bw.render(), bw.K, 0.0).status == "initialising"
-    assert tracker.process(bw.render(), bw.K, 0.1).status == "tracking"
+    assert tracker.track(bw.render(), bw.K, 0.0).status == "initialising"
+    assert tracker.track(bw.render(), bw.K, 0.1).status == "tracking"
     bw.robot.teleport({"HeadYaw": on[0] + 1.2, "HeadPitch": -0.6})
-    o = tracker.process(bw.render(), bw.K, 0.2)
+    o = tracker.track(bw.render(), bw.K, 0.2)
     assert o.status == "not_in_view" and o.cMo is None and o.quality == 0.0
     bw.robot.teleport({"HeadYaw": on[0], "HeadPitch": on[1]})
-    o = tracker.process(bw.render(), bw.K, 0.3)
+    o = tracker.track(bw.render(), bw.K, 0.3)
     assert o.status == "initialising"
     t, r = pose_error(o.cMo, bw.cMo())
     assert t < 0.01 and r < np.radians(3), (t, r)
@@ -113,7 +113,7 @@ def test_initialisation_success_rate(bw: BoxWorld) -> None:
     for _ in range(n):
         random_placement(bw, rng)
         tracker.reset()
-        o = tracker.process(bw.render(), bw.K, 0.0)
+        o = tracker.track(bw.render(), bw.K, 0.0)
         ok += init_ok(bw.box_model, bw.K, o.cMo, bw.cMo())
     assert ok / n >= 0.95, ok / n
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -45,7 +44,7 @@ def test_random_poses_with_noise_and_blur(seed: int) -> None:
             blur_sigma_px=float(rng.uniform(0.3, 0.9)),
             noise_sigma=float(rng.uniform(1.0, 3.0)),
         )
-        obs = HandTracker(CAM).update(render_plate(M, CAM, LAYOUT, opt, rng), CAM, stamp=k)
+        obs = HandTracker(CAM).track(render_plate(M, CAM, LAYOUT, opt, rng), CAM, stamp=k)
         if obs.ok:
             found += 1
             et, er = pose_error(obs.cMh, M)
@@ -68,7 +67,7 @@ def test_tracks_a_moving_hand_in_windows() -> None:
     rng = np.random.default_rng(7)
     opt = RenderOptions(supersample=3, blur_sigma_px=0.6, noise_sigma=2.0)
     for _ in range(12):
-        obs = tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM)
+        obs = tracker.track(render_plate(M, CAM, LAYOUT, opt, rng), CAM)
         assert obs.ok, obs.reason
         modes.append(obs.mode)
         errs.append(pose_error(obs.cMh, M))
@@ -92,7 +91,7 @@ def test_three_of_four_markers() -> None:
         occluders=((u - 11, v - 11, u + 12, v + 12),),
     )
     img = render_plate(M, CAM, LAYOUT, opt)
-    obs = HandTracker(CAM).update(img, CAM)
+    obs = HandTracker(CAM).track(img, CAM)
     assert obs.ok, obs.reason
     assert obs.markers_found == 3 and obs.marker_ids == (0, 1, 3)
     assert np.isnan(obs.centres_px[2]).all()
@@ -101,17 +100,10 @@ def test_three_of_four_markers() -> None:
     # while tracking: the occluder comes and goes, the marker is picked up again
     tracker = HandTracker(CAM)
     clean = render_plate(M, CAM, LAYOUT, RenderOptions(supersample=3, blur_sigma_px=0.5))
-    assert tracker.update(clean, CAM).markers_found == 4
-    assert tracker.update(img, CAM).markers_found == 3
-    back = tracker.update(clean, CAM)
+    assert tracker.track(clean, CAM).markers_found == 4
+    assert tracker.track(img, CAM).markers_found == 3
+    back = tracker.track(clean, CAM)
     assert back.markers_found == 4 and back.mode == "track"
-
-
-@dataclass(frozen=True)
-class _Frame:
-    image: np.ndarray
-    stamp: float
-    intrinsics: CameraIntrinsics
 
 
 def _lost_cases() -> dict[str, object]:
@@ -142,8 +134,8 @@ def test_graceful_loss(case: str) -> None:
     img = _lost_cases()[case]
     tracker = HandTracker(CAM)
     M = look_at_plate(np.array([0.0, 0.0, 0.35]))
-    assert tracker.update(render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2)), CAM).ok
-    obs = tracker.update_frame(_Frame(img, 1.5, CAM))  # type: ignore[arg-type]
+    assert tracker.track(render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2)), CAM).ok
+    obs = tracker.track(img, CAM, 1.5)
     assert isinstance(obs, HandObservation)
     assert obs.status == "lost" and not obs.ok
     assert obs.cMh is None and obs.reason
@@ -155,7 +147,7 @@ def test_graceful_loss(case: str) -> None:
 def test_float_images_in_unit_range_are_accepted() -> None:
     M = look_at_plate(np.array([0.02, 0.0, 0.3]), 20.0)
     img = render_plate(M, CAM, LAYOUT, RenderOptions(supersample=2)).astype(np.float32) / 255.0
-    obs = HandTracker(CAM).update(img, CAM)
+    obs = HandTracker(CAM).track(img, CAM)
     assert obs.ok
     assert pose_error(obs.cMh, M)[0] < 0.002
 
@@ -168,10 +160,10 @@ def test_local_recovery_after_a_light_drop_without_a_full_search() -> None:
     rng = np.random.default_rng(4)
     opt = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0)
     for _ in range(3):
-        assert tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
+        assert tracker.track(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
     dark = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0, gain=0.25)
     M2 = make_pose(M[:3, :3] @ exp_rot(np.radians([1.0, 0.0, 1.0])), M[:3, 3] + [0.004, 0, 0])
-    obs = tracker.update(render_plate(M2, CAM, LAYOUT, dark, rng), CAM)
+    obs = tracker.track(render_plate(M2, CAM, LAYOUT, dark, rng), CAM)
     assert obs.ok, obs.reason
     assert obs.mode == "track" and obs.markers_found == 4
     et, er = pose_error(obs.cMh, M2)
@@ -189,7 +181,7 @@ def test_constant_velocity_prediction_of_the_next_pose() -> None:
     rng = np.random.default_rng(2)
     opt = RenderOptions(supersample=3, blur_sigma_px=0.5, noise_sigma=1.0)
     for _ in range(6):
-        assert tracker.update(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
+        assert tracker.track(render_plate(M, CAM, LAYOUT, opt, rng), CAM).ok
         M = make_pose(M[:3, :3] @ exp_rot(w), M[:3, 3] + v)
     et, er = pose_error(tracker._predicted_pose(), M)
     et0, er0 = pose_error(tracker._cMh, M)  # zero-velocity prediction
@@ -209,11 +201,11 @@ def test_cold_search_names_small_tilted_roundels_from_the_image() -> None:
     ):
         M = look_at_plate(np.array([0.02, 0.01, d]), tilt, tdir, yaw)
         img = render_plate(M, CAM, LAYOUT, opt, np.random.default_rng(1))
-        obs = HandTracker(CAM).update(img, CAM, 0.0)
+        obs = HandTracker(CAM).track(img, CAM, 0.0)
         assert obs.ok and obs.mode == "search" and obs.markers_found == 4, (d, tilt, obs.reason)
         t_err, r_err = pose_error(obs.cMh, M)
         assert t_err < 0.004 and np.degrees(r_err) < 1.5, (d, tilt, t_err, np.degrees(r_err))
-        without = HandTracker(CAM, HandTrackerConfig(image_identity_tries=0)).update(img, CAM)
+        without = HandTracker(CAM, HandTrackerConfig(image_identity_tries=0)).track(img, CAM)
         lost_by_distances += not without.ok
     assert lost_by_distances >= 1  # the grid holds views the distances alone cannot name
 
@@ -231,7 +223,7 @@ def test_roundels_that_are_not_the_plate_give_no_pose() -> None:
             r = int(rng.uniform(5, 12))
             cv2.circle(img, c, r, (20, 20, 20), -1, cv2.LINE_AA)
             cv2.circle(img, c, int(r * 0.42), (230, 230, 230), -1, cv2.LINE_AA)
-        obs = HandTracker(CAM).update(img, CAM, 0.0)
+        obs = HandTracker(CAM).track(img, CAM, 0.0)
         assert not obs.ok and obs.cMh is None and obs.reason
 
 

@@ -36,7 +36,7 @@ def _errors(frames: list, tracker: HandTracker, fresh_each: bool) -> tuple[int, 
     for f in frames:
         if fresh_each or f.index == 0:
             tracker.reset()
-        obs = tracker.update(f.image, stamp=f.stamp)
+        obs = tracker.track(f.image, stamp=f.stamp)
         if not f.eligible:
             continue
         eligible += 1
@@ -73,7 +73,7 @@ def test_frame_to_frame_tracking_on_rendered_sequences(sequences: list) -> None:
     for f in sequences:
         if f.index == 0:
             tracker.reset()
-        obs = tracker.update(f.image, stamp=f.stamp)
+        obs = tracker.track(f.image, stamp=f.stamp)
         assert obs.stamp == f.stamp
         if f.eligible:
             eligible += 1

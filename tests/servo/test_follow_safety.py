@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from core.errors import ConfigError
-from servo.follow import FollowConfig, FollowServo
+from servo.follow import FollowConfig, FollowServo, retreat_only
 
 SAFETY = FollowConfig().safety_distance_m  # [m]
 S = FollowConfig().max_linear_mps  # [m/s]
@@ -133,3 +133,10 @@ def test_evasion_keeps_its_side_while_the_offset_flips_and_forgets_it_after() ->
     assert FollowServo.offset_side(np.array([1.0, -0.5]), w) == -1.0  # robot at +y: right
     assert FollowServo.offset_side(np.array([1.0, 0.5]), w) == 1.0
     assert FollowServo.offset_side(np.array([1.0, 0.0]), w) == 1.0  # on the line: left
+
+
+def test_retreat_only_never_moves_towards_the_person() -> None:
+    p = np.array([1.0, 0.5, 0.0])  # [m] predicted person, base frame
+    assert retreat_only((-0.2, 0.1, 0.3), p) == (-0.2, 0.1, 0.3)  # v . p = -0.15 < 0: away
+    assert retreat_only((0.2, 0.0, -0.3), p) == (0.0, 0.0, -0.3)  # towards: rotation only
+    assert retreat_only((0.1, -0.2, 0.4), p) == (0.0, 0.0, 0.4)  # v . p = 0: not away

@@ -9,6 +9,9 @@ follower must keep the true distance above the 0.6 m safety distance on every se
 worst case: the robot must step aside on its own (the evasion of :mod:`servo.follow`); a
 walker faster than the base can still come nearer than 0.6 m, but never by the robot's doing:
 it does not move towards a person who is nearer than the safety distance.
+
+The follower is the mission's stage-6 pipeline (:class:`pepper_task.bench.person.
+MissionFollower`: person target, hand-over law, person search).
 """
 
 from __future__ import annotations
@@ -16,8 +19,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pepper_task.person_follower import PersonFollower
+from pepper_task.bench.person import MissionFollower
 from servo.follow import FollowConfig
+from servo.kinematics import KinematicModel
 from sim.ground_truth import GroundTruth
 from sim.person import YieldConfig
 from sim.robot import SimRobot
@@ -29,7 +33,8 @@ SAFETY = FollowConfig().safety_distance_m  # [m]
 def _follow(seed: int, yields: bool = True) -> tuple[float, set[str], float]:
     """Follow ``leave_and_return`` of ``seed`` until the walk ends (+5 s).
 
-    Returns the smallest true distance [m] while a person is tracked, the statuses seen and
+    Returns the smallest true distance [m] once a person is tracked, the statuses seen (the
+    hand-over law's phase and servo status, ``searching``, ``not_found``) and
     the largest ``v . p / |p|`` [m/s] commanded while the person (true position ``p`` in the
     base frame) was nearer than the safety distance (> 0: moving towards them; -inf if never
     that near).
@@ -38,16 +43,17 @@ def _follow(seed: int, yields: bool = True) -> tuple[float, set[str], float]:
     world = World(cfg)
     try:
         robot, truth = SimRobot(world), GroundTruth(world)
-        follower = PersonFollower(robot)
+        follower = MissionFollower(robot, KinematicModel())
         duration = world.person_path.duration + 5.0  # [s]
         d_min, statuses, towards = np.inf, set(), -np.inf
         while robot.time < duration:
-            out = follower.step(truth.relative("b", "c_depth"))
+            out = follower.step()
+            robot.set_joint_velocities(out.joint_velocities)
             robot.set_base_velocity(*out.base_velocity)
-            statuses.add(out.status)
+            statuses.update(out.status.split(":"))
             p = truth.bMp[:2, 3]
             d = float(np.linalg.norm(p))
-            if out.target_id is not None:
+            if follower.target.target_id is not None:
                 d_min = min(d_min, d)
             if d < SAFETY:
                 towards = max(towards, float(np.array(out.base_velocity[:2]) @ p) / d)
@@ -71,7 +77,7 @@ def test_blind_walker_through_the_robot_is_evaded() -> None:
 def test_leave_and_return_keeps_the_safety_distance(seed: int) -> None:
     d_min, statuses, _ = _follow(seed)
     assert d_min >= SAFETY, (seed, d_min)  # seeds 0-29: >= 0.87 m
-    assert not {"lost", "not_found"} & statuses, statuses  # reacquired after leaving the view
+    assert "not_found" not in statuses, statuses  # reacquired after leaving the view
 
 
 @pytest.mark.slow

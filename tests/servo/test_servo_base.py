@@ -9,7 +9,7 @@ from servo_testmodel import Q_GOAL, StandInPepper, integrate
 from core.frames import inv
 from core.model import BASE_FRAME, CAMERA_FRAME
 from servo.base_servo import BaseServo, base_task_jacobian
-from servo.config import THESIS_CDMO, AdaptiveGainConfig, BaseServoConfig
+from servo.config import THESIS_BASE_GAIN, THESIS_CDMO, AdaptiveGainConfig, BaseServoConfig
 from servo.pbvs import camera_pose_error, pose_to_error
 
 DT = 0.05
@@ -62,7 +62,7 @@ def test_base_servo_converges_from_half_a_metre_within_speed_limits() -> None:
 
 def test_base_servo_with_the_thesis_gain_and_saturation() -> None:
     """Thesis gain (0.02, 0.03, 3) converges slowly; a fast gain is held at 0.55 m/s."""
-    E, _, _, _ = _run(BaseServoConfig(), 3000)  # 150 s at 20 Hz
+    E, _, _, _ = _run(BaseServoConfig(gain=THESIS_BASE_GAIN), 3000)  # 150 s at 20 Hz
     norms = np.linalg.norm(E, axis=1)
     assert norms[-1] < 0.02 * norms[0]
     fast = BaseServoConfig(gain=AdaptiveGainConfig.constant(5.0), continuity=False)

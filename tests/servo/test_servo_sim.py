@@ -46,7 +46,7 @@ def test_truth_source_reports_the_pose_at_the_exposure() -> None:
 def test_config_defaults_match_the_simulated_top_grasp() -> None:
     """At the base placement where cMo == cdMo and the arm at GRASP_ARM_POSTURE, the true
     hand plate pose relative to the box is oMhd (the scripted grasp's pose)."""
-    from servo.config import GRASP_ARM_POSTURE
+    from servo.motion_config import GRASP_ARM_POSTURE
 
     cfg = ServoConfig()
     ep = bench.Episode(0, 0.0, cfg)

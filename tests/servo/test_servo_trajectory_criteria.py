@@ -1,18 +1,27 @@
-"""Minimum-jerk arm raise, stop criteria and configuration loading."""
+"""Minimum-jerk arm raise, stop criteria and the servo configuration."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from core.errors import ConfigError
 from servo.config import (
+    SERVO_PRESETS,
+    THESIS_BASE_GAIN,
+    THESIS_HAND_GAIN,
+    TUNED_BASE_GAIN,
+    TUNED_HAND_GAIN,
     AdaptiveGainConfig,
     ArmRaiseConfig,
+    BaseServoConfig,
     JointServoConfig,
     ServoConfig,
     ServoDofs,
     StopConfig,
+    servo_preset,
+    thesis_servo_config,
 )
 from servo.criteria import TABLE_7_1, ConvergenceMonitor, error_norms, within
 from servo.trajectory import ArmRaise, MinJerkTrajectory
@@ -90,29 +99,46 @@ def test_stop_criteria_follow_table_7_1() -> None:
     assert mon.count == 0
 
 
-def test_config_from_mapping_and_validation() -> None:
-    cfg = ServoConfig.from_mapping(
-        {
-            "hand": {"dofs": "arm+base", "gain": {"gain_at_zero": 0.6}, "projector": "classical"},
-            "hand_stop": {"translation": 0.001, "rotation": 0.02},
-            "arm_raise": {"posture": {"RShoulderPitch": 0.5, "RElbowRoll": 0.8}},
-            "base": {"max_linear": 0.3},
-        }
+def test_defaults_are_the_missions_and_the_thesis_gains_a_preset() -> None:
+    cfg = ServoConfig()
+    assert cfg.hand.gain == TUNED_HAND_GAIN == AdaptiveGainConfig(1.2, 0.5, 3.0)
+    assert cfg.base.gain == TUNED_BASE_GAIN == AdaptiveGainConfig(1.0, 0.5, 3.0)
+    thesis = thesis_servo_config()
+    assert thesis.hand.gain == THESIS_HAND_GAIN == AdaptiveGainConfig(0.02, 0.07, 3.0)  # 3.1
+    assert thesis.base.gain == THESIS_BASE_GAIN == AdaptiveGainConfig(0.02, 0.03, 3.0)  # 7.2
+    # only the gains differ
+    assert (
+        replace(
+            thesis,
+            hand=replace(thesis.hand, gain=cfg.hand.gain),
+            base=replace(thesis.base, gain=cfg.base.gain),
+        )
+        == cfg
     )
-    assert cfg.hand.dofs is ServoDofs.ARM_BASE and len(cfg.hand.joints) == 8
-    assert cfg.hand.gain == AdaptiveGainConfig(0.6, 0.07, 3.0)
-    assert cfg.arm_raise.posture_dict == {"RShoulderPitch": 0.5, "RElbowRoll": 0.8}
-    assert cfg.base.max_linear == 0.3 and cfg.base.gain.gain_at_infinity == 0.03
-    assert ServoConfig() == ServoConfig.from_mapping({})
-    for bad in (
-        {"hand": {"dofs": "legs"}},
-        {"hand": {"gain": {"gain_at_zero": -1.0}}},
-        {"hand": {"bogus": 1}},
-        {"hand_stop": {"translation": "far"}},
-        {"base": {"cdMo": [1.0] * 16}},
-    ):
-        with pytest.raises(ConfigError):
-            ServoConfig.from_mapping(bad)
-    with pytest.raises(ConfigError):
-        JointServoConfig(velocity_fraction=1.5)
+    assert SERVO_PRESETS["tuned"]() == cfg and SERVO_PRESETS["thesis"]() == thesis
+    with pytest.raises(ConfigError, match=r"^preset: unknown preset 'x' \(known: tuned, thesis\)"):
+        servo_preset("x")
+
+
+@pytest.mark.parametrize(
+    ("make", "message"),
+    [
+        (lambda: AdaptiveGainConfig(-1.0, 0.5, 3.0), "gain_at_zero: must be finite and >= 0"),
+        (lambda: AdaptiveGainConfig(math.nan, 0.5, 3.0), "gain_at_zero: must be finite and >= 0"),
+        (lambda: AdaptiveGainConfig(1.0, 0.5, 3.0, "x"), "semantics: must be one of"),
+        (lambda: JointServoConfig(velocity_fraction=1.5), "velocity_fraction: must be in (0, 1]"),
+        (lambda: JointServoConfig(projector="big"), "projector: must be one of"),
+        (lambda: BaseServoConfig(cdMo=(1.0,) * 16), "cdMo: last row must be 0 0 0 1"),
+        (lambda: StopConfig(hold_ticks=0), "hold_ticks: must be >= 1"),
+        (lambda: ArmRaiseConfig(posture=(("RWristYaw", 0.1),) * 2), "posture: repeated joints"),
+        (lambda: ServoConfig(head_posture=(("HeadYaw", math.inf),)), "head_posture: angles"),
+    ],
+)
+def test_config_errors_name_the_field(make, message: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        make()
+    assert str(info.value).startswith(message)
+
+
+def test_servo_dofs_joints() -> None:
     assert ServoDofs.ARM_BASE_YAW.joints[-1] == "base_yaw" and len(ServoDofs.ARM.joints) == 5

@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 
 from perception.roundel_pose import HandMarkerLayout
-from servo.config import DEFAULT_HEAD_POSTURE
+from servo.motion_config import DEFAULT_HEAD_POSTURE
 from sim.world import INTRINSICS, World, WorldConfig
 
 RIGHT_ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw")

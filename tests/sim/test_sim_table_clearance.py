@@ -7,7 +7,8 @@ import mujoco
 import numpy as np
 
 from core.frames import inv
-from servo.config import DEFAULT_HEAD_POSTURE, DEFAULT_RAISE_POSTURE, GRASP_ARM_POSTURE, ServoConfig
+from servo.config import ServoConfig
+from servo.motion_config import DEFAULT_HEAD_POSTURE, DEFAULT_RAISE_POSTURE, GRASP_ARM_POSTURE
 from sim.ground_truth import GroundTruth
 from sim.world import World, WorldConfig
 

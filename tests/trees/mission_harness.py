@@ -12,7 +12,7 @@ from behaviours.common import reset_blackboard
 from behaviours.play_motion import PlayMotion
 from behaviours.servo_step import ServoStep
 from behaviours.set_hand import SetHand
-from pepper_task.config import TreeConfig
+from trees.config import TreeConfig
 from trees.mission import build_mission_tree
 from trees.report import statuses
 from trees.runner import MissionOutcome, run_tree

@@ -33,9 +33,10 @@ from tree_fakes import (
 )
 
 from core.errors import ConfigError
-from pepper_task.config import StageRetries, StageTimeouts, TreeConfig
+from trees.config import StageRetries, StageTimeouts, TreeConfig
 from trees.mission import STAGES, build_mission_tree, unwired_modules
 from trees.runner import advances_per_tick
+from trees.stages import StageContext, build_stage, stage
 
 R, S, F, I = Status.RUNNING, Status.SUCCESS, Status.FAILURE, Status.INVALID
 
@@ -293,7 +294,9 @@ def test_unwatched_delivery_and_tick_rate() -> None:
 def test_tree_structure() -> None:
     root = build_mission_tree(unwired_modules(), TreeConfig(watch_grasp_while_delivering=True))
     names = [n.name for n in root.iterate()]
-    assert len(names) == len(set(names)) == 74  # 70 + KeepTracking{Box,Hand} lift/follow
+    # 70 + KeepTracking{Box,Hand} lift/follow + the optional HeadPosture, StepBack, StepIn,
+    # RetractArm (wired in every run, so drawn too)
+    assert len(names) == len(set(names)) == 78
     # the default (unwatched delivery): no FollowAndVerify parallel, its trackers and monitor
     unwatched = [n.name for n in build_mission_tree(unwired_modules()).iterate()]
     assert set(names) - set(unwatched) == {
@@ -304,8 +307,10 @@ def test_tree_structure() -> None:
         "Markers? follow",
         "BoxMovesWithHand follow",
     }
-    assert len(unwatched) == 68
+    assert len(unwatched) == 72
+    assert len(list(build_mission_tree(unwired_modules(optional=False)).iterate())) == 68
     assert [c.name for c in root.children] == [
+        "HeadPosture",
         "1 InitTracker",
         "2 BaseServo",
         "3 RaiseArm",
@@ -381,3 +386,40 @@ def test_each_stage_times_out_on_sim_time_and_stops_the_robot(stage: str) -> Non
     assert fakes.robot.is_stopped()
     if stage in ("close_and_lift", "deliver"):
         assert fakes.robot.hand_commands == [0.0, 1.0]  # closed, never released
+
+
+@pytest.mark.parametrize("label", STAGES)
+def test_each_stage_builds_alone_as_in_the_mission(label: str) -> None:
+    """A stage built alone from the stage table is the mission's subtree of that stage: the
+    same nodes in the same order, under its SimTimeout with the configured budget."""
+    cfg = TreeConfig(timeouts=dataclasses.replace(StageTimeouts(), **{label: 7.25}))
+    ctx = StageContext(unwired_modules(), cfg, clock=lambda: 0.0)
+    alone = build_stage(label, ctx)
+    node = stage(label).node
+    assert alone.name == node and alone.duration == 7.25
+    mission = build_mission_tree(unwired_modules(), cfg, clock=lambda: 0.0)
+    inside = next(n for n in mission.iterate() if n.name == node)
+    assert [n.name for n in alone.iterate()] == [n.name for n in inside.iterate()]
+    assert [type(n) for n in alone.iterate()] == [type(n) for n in inside.iterate()]
+
+
+def test_open_loop_method_replaces_only_the_hand_stage() -> None:
+    def outside_and_inside_stage4(method: str) -> tuple[list[str], list[str]]:
+        root = build_mission_tree(unwired_modules(), method=method)
+        stage4 = next(n for n in root.iterate() if n.name == "4 HandServo")
+        inside = [n.name for n in stage4.iterate()]
+        return [n.name for n in root.iterate() if n.name not in inside], inside
+
+    closed_rest, closed4 = outside_and_inside_stage4("pbvs6")
+    open_rest, open4 = outside_and_inside_stage4("openloop")
+    assert "ServoHand" in closed4 and "ServoHand" not in open4
+    assert open4 == [
+        "Box? open loop",
+        "BoxPose? open loop",
+        "ReachOpenLoop",
+        "OpenLoopReachSeq",
+        "4 HandServo",
+    ]
+    assert closed_rest == open_rest and len(closed_rest) == 72 - len(closed4)
+    with pytest.raises(ConfigError, match="method must be one of"):
+        build_mission_tree(unwired_modules(), method="pbvs7")

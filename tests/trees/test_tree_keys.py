@@ -5,7 +5,7 @@ from __future__ import annotations
 import inspect
 
 from behaviours import keys
-from pepper_task.config import TreeConfig
+from trees.config import TreeConfig
 from trees.mission import build_mission_tree, unwired_modules
 
 

@@ -1,4 +1,4 @@
-"""Depth frames are placed with the base and camera poses of their capture time.
+"""The person target places depth frames with the base and camera poses of their capture time.
 
 The depth camera delivers 100 ms late; while the base turns, placing a frame's detections with
 the pose of the (later) control step makes a standing person appear to move, and the tracker's
@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from core.frames import PoseHistory, exp_rot, make_pose, thetau
-from pepper_task.person_follower import PersonFollower
-from sim.ground_truth import GroundTruth
+from pepper_task.bench.person import MissionFollower
+from servo.kinematics import KinematicModel
 from sim.robot import SimRobot
 from sim.world import World, WorldConfig
 
@@ -23,20 +23,21 @@ def _speeds_while_turning(seed: int, wz: float) -> list[float]:
     """Static person; the base turns back and forth at ``wz`` [rad/s] in front of them."""
     world = World(WorldConfig(seed=seed, person="static"))
     try:
-        robot, truth = SimRobot(world), GroundTruth(world)
-        follower = PersonFollower(robot)
+        robot = SimRobot(world)
+        follower = MissionFollower(robot, KinematicModel())
+        people = follower.target.tracker
         speeds, turn_since = [], None
         while robot.time < 14.0:
-            out = follower.step(truth.relative("b", "c_depth"))
-            if out.command is None:  # searching: let the follower find the person
+            out = follower.step()
+            robot.set_joint_velocities(out.joint_velocities)  # the head looks at the person
+            if out.status == "searching":  # let the search find the person
                 robot.set_base_velocity(*out.base_velocity)
             else:
                 turn_since = robot.time if turn_since is None else turn_since
                 phase = math.sin(2.0 * math.pi * (robot.time - turn_since) / 2.0)
                 robot.set_base_velocity(0.0, 0.0, math.copysign(wz, phase))
-                if robot.time - turn_since > 1.0 and out.status != "coasting":
-                    track = follower.tracker.track(out.target_id)
-                    speeds.append(track.speed)
+                if robot.time - turn_since > 1.0 and out.observation.seen:
+                    speeds.append(people.track(follower.target.target_id).speed)
             robot.advance()
     finally:
         world.close()

@@ -1,0 +1,187 @@
+"""The benchmarks' shared machinery: one job runner and one set of summary statistics.
+
+* :func:`run_jobs` -- ``[fn(j) for j in jobs]`` in job order, each job in its own freshly
+  spawned process (at most ``n_jobs`` at a time, BLAS/OpenMP pinned to one thread per
+  process), or here one after the other; a crashed job becomes a record or one clear error.
+  ``pepper-task bench mission``, ``bench servo`` and ``bench person`` run their trials with it.
+* :func:`finite`, :func:`median` -- the statistics the summaries report: medians over the
+  finite numbers of a list (None, NaN, inf and non-numbers are skipped).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import sys
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from typing import Any, TypeVar
+
+import numpy as np
+
+from core.errors import ConfigError
+from pepper_task.errors import AppError
+
+J = TypeVar("J")
+R = TypeVar("R")
+
+
+# --------------------------------------------------------------------------------------------
+# summary statistics
+# --------------------------------------------------------------------------------------------
+
+
+def finite(values: Iterable[Any]) -> list[float]:
+    """The values that are finite numbers (None, NaN, inf and non-numbers dropped)."""
+    out = []
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            continue
+        if math.isfinite(v):
+            out.append(float(v))
+    return out
+
+
+def median(values: Iterable[Any], empty: float | None = None) -> float | None:
+    """Median of the finite values; ``empty`` (None unless given) when there are none."""
+    v = finite(values)
+    return float(np.median(v)) if v else empty
+
+
+# --------------------------------------------------------------------------------------------
+# the job runner
+# --------------------------------------------------------------------------------------------
+
+
+_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+@contextlib.contextmanager
+def _single_threaded_children() -> Iterator[None]:
+    """Children spawned inside inherit one BLAS/OpenMP thread each (restored afterwards)."""
+    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
+    for k in _THREAD_VARS:
+        os.environ.setdefault(k, "1")
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _child(fn: Callable[[J], R], job: J, conn: Any) -> None:
+    """Body of one spawned worker: run ``fn(job)`` and send ``("ok", result)`` or
+    ``("error", message)`` back. Ctrl-C is the parent's to handle: it ends the children."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        result = fn(job)
+        message: tuple[str, Any] = ("ok", result)
+    except BaseException as exc:  # reported to the parent, which decides
+        message = ("error", f"{type(exc).__name__}: {exc}")
+    try:
+        conn.send(message)
+    finally:
+        conn.close()
+
+
+def run_jobs(
+    fn: Callable[[J], R],
+    jobs: Sequence[J],
+    n_jobs: int,
+    desc: str = "trials",
+    isolate: bool = True,
+    on_result: Callable[[R, Any], None] | None = None,
+    progress: bool = True,
+    on_crash: Callable[[J, str], R] | None = None,
+    interruptible: bool = False,
+) -> list[R]:
+    """``[fn(j) for j in jobs]``, computed by ``n_jobs`` processes, in the order of ``jobs``.
+
+    ``isolate``: every job in its own freshly spawned process, at most ``n_jobs`` at a time,
+    so no state survives from one job to the next and a result cannot depend on which
+    worker ran it; otherwise the jobs run here, one after the other. ``fn`` must be a
+    module-level function (it is pickled by name). A job whose process raises or dies
+    (signal, ``os._exit``) becomes ``on_crash(job, message)``, or a
+    :class:`~core.errors.PepperTaskError` without ``on_crash``. ``on_result(result,
+    bar)`` is called as each job finishes (in completion order) with the tqdm bar.
+    ``interruptible``: on Ctrl-C (KeyboardInterrupt) the running jobs are ended and the
+    list is returned with None for the unfinished jobs, instead of raising.
+    """
+    from tqdm import tqdm
+
+    if n_jobs < 1:
+        raise ConfigError(f"--jobs must be >= 1, got {n_jobs}")
+    results: list[Any] = [None] * len(jobs)
+    bar = tqdm(total=len(jobs), desc=desc, disable=not progress, file=sys.stderr, smoothing=0)
+
+    def finish(i: int, status: str, value: Any) -> None:
+        if status != "ok":
+            if on_crash is None:
+                raise AppError(f"{desc}: job {i} failed: {value}")
+            value = on_crash(jobs[i], str(value))
+        results[i] = value
+        if on_result is not None:
+            on_result(value, bar)
+        bar.update()
+
+    try:
+        if not isolate:
+            for i, job in enumerate(jobs):
+                try:
+                    out: tuple[str, Any] = ("ok", fn(job))
+                except Exception as exc:
+                    out = ("error", f"{type(exc).__name__}: {exc}")
+                finish(i, *out)
+        else:
+            _run_isolated(fn, jobs, n_jobs, finish)
+    except KeyboardInterrupt:
+        if not interruptible:
+            raise
+    finally:
+        bar.close()
+    return results
+
+
+def _run_isolated(
+    fn: Callable[[J], R],
+    jobs: Sequence[J],
+    n_jobs: int,
+    finish: Callable[[int, str, Any], None],
+) -> None:
+    """At most ``n_jobs`` spawned processes, one job each, results through pipes."""
+    import multiprocessing as mp
+    from multiprocessing.connection import wait
+
+    ctx = mp.get_context("spawn")
+    pending = list(range(len(jobs)))[::-1]  # popped from the end: job 0 first
+    running: dict[Any, tuple[int, Any]] = {}  # receiving connection -> (job index, process)
+    try:
+        with _single_threaded_children():
+            while pending or running:
+                while pending and len(running) < n_jobs:
+                    i = pending.pop()
+                    recv, send = ctx.Pipe(duplex=False)
+                    proc = ctx.Process(target=_child, args=(fn, jobs[i], send), daemon=True)
+                    proc.start()
+                    send.close()  # the child holds the only writer: EOF when it dies
+                    running[recv] = (i, proc)
+                for conn in wait(list(running)):
+                    i, proc = running.pop(conn)  # type: ignore[index]
+                    try:
+                        status, value = conn.recv()  # type: ignore[union-attr]
+                    except EOFError:
+                        proc.join()
+                        status, value = "error", f"worker died (exit code {proc.exitcode})"
+                    conn.close()  # type: ignore[union-attr]
+                    proc.join()
+                    finish(i, status, value)
+    finally:
+        for conn, (_i, proc) in running.items():
+            proc.terminate()
+            proc.join()
+            conn.close()

@@ -1,0 +1,129 @@
+"""One mission, built and wired but not ticked: the seeded world, the robot, the controller's
+model, its modules and the tree (:func:`build_setup`).
+
+``pepper-task run`` ticks what :func:`build_setup` builds; ``pepper-task tree`` draws it; the
+benchmarks build their worlds with :func:`make_world` and their controllers' calibration with
+:func:`controller_calibration`, so that a trial is the mission ``run`` would have run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pepper_task.config import Config, WorldSection
+
+if TYPE_CHECKING:
+    from servo.kinematics import CalibrationError
+
+
+def release_box_tracker(delivery: Any, perception: str, truth: Any) -> Any:
+    """The box tracker of the retract's release check (:class:`perception.release_check.
+    ReleaseCheck`): a second :class:`perception.box_tracker.BoxTracker` for the
+    ``release_camera`` images, or the labelled truth test mode's tracker of that camera."""
+    if perception == "truth":
+        from pepper_task.truth_perception import TruthBoxTracker
+
+        return TruthBoxTracker(truth, "c_top" if delivery.release_camera == "CameraTop" else "c")
+    from perception.box_tracker import BoxTracker
+
+    return BoxTracker()
+
+
+def make_world(world: WorldSection, seed: int, **overrides: object) -> Any:
+    """The seeded :class:`sim.world.World` of episode ``seed`` for the ``[world]`` section.
+
+    The box, light and person come from :meth:`WorldSection.world_config`; the robot's start
+    pose is drawn relative to the placed box (:meth:`WorldSection.robot_start`) and applied
+    as the base joints' initial values (``WorldConfig.initial_joints``), then the episode is
+    reset so that t = 0 starts there.
+    """
+    from dataclasses import replace
+
+    from sim.world import World
+
+    config = world.world_config(seed, **overrides)
+    sim_world = World(config)
+    if getattr(config, "robot_placement", None) == "relative":
+        return sim_world
+    start = world.robot_start(seed, sim_world.episode.box_xyyaw)
+    sim_world.config = replace(config, initial_joints={**config.initial_joints, **start})
+    sim_world.reset()
+    return sim_world
+
+
+def controller_calibration(seed: int, scale: float) -> CalibrationError:
+    """The calibration error of the controller's model in the mission of ``seed``.
+
+    One seeded draw (its own stream, independent of the world's), shared by ``pepper-task run``
+    and the benchmarks so that a trial's controller is the one the mission would have.
+    """
+    from servo.kinematics import CalibrationError
+
+    return CalibrationError.sample(np.random.default_rng([seed, 11]), scale)
+
+
+@dataclass
+class MissionSetup:
+    """One mission, built and wired, not yet ticked."""
+
+    world: Any  # sim.world.World
+    robot: Any  # sim.robot.SimRobot
+    truth: Any  # sim.ground_truth.GroundTruth: evaluation (and the truth test mode) only
+    handover: Any  # sim.handover.PersonHandover: the person takes a released box
+    model: Any  # servo.kinematics.KinematicModel: the controller's own, miscalibrated
+    mission: Any  # pepper_task.wiring's wired modules (trackers, laws, motions)
+    root: Any  # the mission tree
+
+    @property
+    def oMhd(self) -> np.ndarray:
+        """(4, 4) the desired hand pose in the box frame (the hand servo's goal)."""
+        return self.mission.modules.hand_servo.servo.oMhd
+
+
+def _trackers(perception: str, robot: Any, truth: Any) -> tuple[Any, Any]:
+    """The box and hand trackers: real perception, or the labelled truth TEST MODE."""
+    if perception == "truth":
+        from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
+
+        return TruthBoxTracker(truth), TruthHandTracker(truth)
+    from perception.box_tracker import BoxTracker
+    from perception.hand_tracker import HandTracker
+
+    return BoxTracker(), HandTracker(robot.camera_intrinsics("CameraBottom"))
+
+
+def build_setup(
+    config: Config,
+    seed: int,
+    method: str = "pbvs6",
+    perception: str = "real",
+    world_overrides: Mapping[str, Any] | None = None,
+) -> MissionSetup:
+    """The seeded world, the robot, the controller's model, its modules and the tree."""
+    from behaviours.common import reset_blackboard
+    from pepper_task.wiring import Settings, Trackers, build_mission
+    from servo.kinematics import KinematicModel
+    from sim.ground_truth import GroundTruth
+    from sim.handover import PersonHandover
+    from sim.robot import SimRobot
+    from trees.mission import build_mission_tree
+
+    world = make_world(config.world, seed, **dict(world_overrides or {}))
+    robot = SimRobot(world)
+    truth = GroundTruth(world)
+    handover = PersonHandover(world)
+    model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
+    box_tracker, hand_tracker = _trackers(perception, robot, truth)
+    # the retract confirms the release by vision with a box tracker of its own on the
+    # release camera (the person holds the box up ahead)
+    settings = Settings.of(config, method)
+    release = release_box_tracker(settings.delivery, perception, truth)
+    mission = build_mission(robot, model, settings, Trackers(box_tracker, hand_tracker, release))
+    reset_blackboard()
+    root = build_mission_tree(mission.modules, config.tree, method=method)
+    root.setup_with_descendants()
+    return MissionSetup(world, robot, truth, handover, model, mission, root)

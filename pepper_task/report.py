@@ -1,0 +1,181 @@
+"""``report.json`` of a run: what the robot did, and the evaluation against the simulator's truth.
+
+:func:`build_report` gathers a finished run (:class:`RunResult`) into the report: outcome
+and failure, one entry per stage of :data:`trees.stages.STAGE_TABLE` (status, sim time,
+retries, the final task errors the controller measured and, for the hand stage, the error
+against the truth), the grasp and delivery evaluation, the calibration error of the
+controller's model and the episode. Truth enters only the evaluation fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from py_trees.common import Status
+
+from behaviours import keys
+from pepper_task.recorder import GraspWatch, Recorder
+from trees.runner import MissionOutcome
+from trees.stages import STAGE_TABLE, STAGES
+
+
+def calibration_summary(calibration: Any) -> dict[str, float]:
+    """Magnitude of the controller's model error (report): largest joint offset [deg],
+    largest link-length error [%], camera mount translation [mm] and rotation [deg]."""
+    offsets = [abs(float(v)) for v in calibration.joint_offsets.values()] or [0.0]
+    scales = [abs(float(v)) for v in calibration.link_scales.values()] or [0.0]
+    return {
+        "max_joint_offset_deg": round(math.degrees(max(offsets)), 4),
+        "max_link_scale_pct": round(100.0 * max(scales), 4),
+        "camera_translation_mm": round(
+            1000.0 * float(np.linalg.norm(calibration.camera_translation)), 3
+        ),
+        "camera_rotation_deg": round(
+            math.degrees(float(np.linalg.norm(calibration.camera_rotation))), 4
+        ),
+    }
+
+
+def release_report(check: Any) -> dict[str, Any] | None:
+    """What the retract's vision release check (:class:`perception.release_check.ReleaseCheck`)
+    saw (None without one, or before it ran): ``verdict`` ("confirmed" or why not), frames
+    processed and box sightings."""
+    evidence = getattr(check, "evidence", None)
+    if evidence is None or not evidence.frames:
+        return None
+    return {
+        "verdict": evidence.verdict or "not finished",
+        "frames": int(evidence.frames),
+        "box_sightings": len(evidence.box_b),
+    }
+
+
+@dataclass
+class RunResult:
+    """Everything a finished run leaves for its report."""
+
+    seed: int
+    method: str
+    perception: str
+    setup: Any  # pepper_task.run_cmd.MissionSetup
+    recorder: Recorder
+    grasp_watch: GraspWatch
+    outcome: MissionOutcome | None  # None when the run raised
+    failure: str | None
+    evaluation: dict[str, Any] = field(default_factory=dict)  # truth figures of the run
+    wall_time_s: float = 0.0
+
+
+def _mm_deg(t: float, r: float) -> tuple[float | None, float | None]:
+    return (
+        None if not math.isfinite(t) else round(1000 * t, 2),
+        None if not math.isfinite(r) else round(math.degrees(r), 3),
+    )
+
+
+def stage_entries(run: RunResult, success: bool) -> tuple[list[dict[str, Any]], str | None]:
+    """One entry per stage, and the stage the mission failed in (None on success)."""
+    outcome, rec = run.outcome, run.recorder
+    retries = outcome.retries if outcome is not None else {}
+    finals = {
+        "base_servo": (keys.BASE_SERVO_T, keys.BASE_SERVO_THETA),
+        "hand_servo": (keys.HAND_SERVO_T, keys.HAND_SERVO_THETA),
+    }
+    entries, failure_stage = [], None
+    for s in STAGE_TABLE:
+        times = rec.stages.get(s.label, {"start": None, "end": None, "status": "INVALID"})
+        status = times["status"] if times["start"] is not None else "NOT_RUN"
+        if status == "RUNNING" and outcome is not None and outcome.status != Status.RUNNING:
+            status = "INTERRUPTED"
+        end = times["end"] if times["end"] is not None else run.setup.robot.time
+        entry: dict[str, Any] = {
+            "name": s.label,
+            "status": status,
+            "sim_time_s": None if times["start"] is None else round(end - times["start"], 3),
+            "retries": int(sum(retries.get(r, 0) for r in s.retries)),
+        }
+        if status in ("FAILURE", "RUNNING", "INTERRUPTED") and not success:
+            failure_stage = s.label
+        if s.label in finals:
+            t_key, r_key = finals[s.label]
+            entry["final_t_mm"], entry["final_r_deg"] = _mm_deg(rec.value(t_key), rec.value(r_key))
+        if s.label == "hand_servo" and "hand_truth" in run.evaluation:
+            te, re = run.evaluation["hand_truth"]
+            entry["truth_t_mm"], entry["truth_r_deg"] = (
+                round(1000 * te, 2),
+                round(math.degrees(re), 3),
+            )
+        entries.append(entry)
+    if failure_stage is None and not success:
+        ran = [e["name"] for e in entries if e["status"] != "NOT_RUN"]
+        failure_stage = ran[-1] if ran else STAGES[0]
+    return entries, failure_stage
+
+
+def _evaluation(run: RunResult, delivered: bool, box_z: float) -> dict[str, Any]:
+    setup = run.setup
+    return {
+        "box_delivered_to_person": delivered,
+        "handover_time_s": setup.handover.taken_at,
+        "box_height_m": round(box_z, 4),
+        "box_height_above_table_m": round(setup.truth.box_height_above_table(), 4),
+        "box_removed_at_s": run.evaluation.get("box_removed_at"),
+        "calibration": repr(setup.model.calibration),
+    }
+
+
+def _episode(world: Any) -> dict[str, Any]:
+    return {
+        "box_xyyaw": [round(float(v), 4) for v in world.episode.box_xyyaw],
+        "robot_xyyaw": [round(float(v), 4) for v in world.episode.robot_xyyaw],
+        "light": round(float(world.episode.light), 4),
+        "person": world.config.person,
+    }
+
+
+def build_report(run: RunResult) -> dict[str, Any]:
+    """The content of ``report.json`` (see the module docstring)."""
+    setup, outcome, failure = run.setup, run.outcome, run.failure
+    box_z = float(setup.truth.wMo[2, 3])
+    delivered = bool(setup.handover.taken and box_z > 0.3)
+    succeeded = outcome is not None and outcome.succeeded
+    success = bool(succeeded and delivered)
+    if succeeded and not delivered:
+        failure = "tree succeeded but the person did not get the box"
+    stages, failure_stage = stage_entries(run, success)
+    hand_truth = run.evaluation.get("hand_truth")
+    ran_hand = run.recorder.stages.get("hand_servo", {}).get("start") is not None
+    final = hand_truth if hand_truth is not None and ran_hand else None
+    retries = outcome.retries if outcome is not None else {}
+    watch, handover = run.grasp_watch, setup.handover
+    return {
+        "success": success,
+        "seed": run.seed,
+        "method": run.method,
+        "perception": run.perception,
+        "sim_time_s": round(setup.robot.time, 3),
+        "wall_time_s": round(run.wall_time_s, 2),
+        "failure_reason": None if success else (failure or "mission failed"),
+        "failure_stage": None if success else failure_stage,
+        "grasp_success": watch.success_at is not None,
+        "delivery_success": delivered,
+        "time_to_grasp_s": None if watch.success_at is None else round(watch.success_at, 3),
+        "time_to_deliver_s": (
+            None if handover.taken_at is None else round(float(handover.taken_at), 3)
+        ),
+        "final_t_mm": None if final is None else round(1000 * final[0], 2),
+        "final_r_deg": None if final is None else round(math.degrees(final[1]), 3),
+        "retries": int(sum(retries.values())),
+        "retries_per_recovery": retries,
+        "calibration": calibration_summary(setup.model.calibration),
+        "stages": stages,
+        "timeouts": outcome.timeouts if outcome is not None else {},
+        "robot_stopped": bool(setup.robot.is_stopped()),
+        "release_check": release_report(setup.mission.delivery.release_check),
+        "episode": _episode(setup.world),
+        "evaluation": _evaluation(run, delivered, box_z),
+        "ticks": outcome.ticks if outcome is not None else None,
+    }
