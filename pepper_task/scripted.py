@@ -21,10 +21,12 @@ import pinocchio as pin
 
 from core.frames import inv, make_pose
 from servo.kinematics import BASE_JOINTS, RIGHT_ARM, KinematicModel
+from servo.motion_config import GraspConfig
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot
 
-GRIPPER_ABOVE_BOX_CENTRE = 0.027  # [m] r_gripper above the box centre in the top grasp
+#: [m] r_gripper above the box centre in the top grasp (the controller's figure, one default)
+GRIPPER_ABOVE_BOX_CENTRE = GraspConfig().gripper_above_box_centre
 ARM_AND_BASE: tuple[str, ...] = BASE_JOINTS + RIGHT_ARM
 
 

@@ -9,7 +9,7 @@ position ``p_b = (px, py)`` in the base frame alone::
     x = X / Z = -py / px,        Z = px,        s = (x, log(Z / Z*)),   s* = (0, 0)
 
 For a person moving with velocity ``(wx, wy)`` (base axes) and a base twist ``u = (vx, vy, wz)``,
-``p' = w - v - wz e_z x p``, which gives ``s' = L u + ds/dt`` with (ViSP's point and depth
+``p' = v_p - v - wz e_z x p``, which gives ``s' = L u + ds/dt`` with (ViSP's point and depth
 interaction matrices, restricted to the base's three degrees of freedom)::
 
     L = [[x / Z,  1 / Z,  1 + x^2],        ds/dt = [(py wx - px wy) / px^2,
@@ -29,21 +29,21 @@ max_bearing_deg``, or behind) is first turned to in place (status ``turning``).
 Safety (issue #6): a person may walk at up to 1 m/s, faster than the base can reverse, so
 backing off along the line of sight alone cannot keep ``d_s = safety_distance_m``. Every
 command is checked against the person's predicted closest approach: with the relative
-velocity ``r = w - v`` (person velocity ``w``, nominal base velocity ``v``, rotation ignored),
+velocity ``r = v_p - v`` (person velocity ``v_p``, nominal base velocity ``v``, rotation ignored),
 
     t* = clip(-p.r / |r|^2, 0, T),       d_pred = |p + r t*|,
 
 and the nominal twist is replaced by an evasion when ``d < d_s`` or (the person approaches at
 more than ``evade_min_speed_mps`` and ``d_pred < d_s + evade_margin_m``). The evasion moves
-at the base's full speed ``s`` partly along the person's walking direction ``w^`` and partly
+at the base's full speed ``s`` partly along the person's walking direction ``v_p^`` and partly
 along ``n^``, the normal from the person's line to the robot::
 
-    v = a w^ + sqrt(s^2 - a^2) n^,        a = min(s^2 / |w|, |w|, s)
+    v = a v_p^ + sqrt(s^2 - a^2) n^,        a = min(s^2 / |v_p|, |v_p|, s)
 
-For ``s < |w|`` this is the direction that maximises the passing distance
-(``d_min = d sin(asin(s / |w|))`` for a robot on the person's line); for ``s >= |w|`` the gap
+For ``s < |v_p|`` this is the direction that maximises the passing distance
+(``d_min = d sin(asin(s / |v_p|))`` for a robot on the person's line); for ``s >= |v_p|`` the gap
 along the line is held and the rest of the speed steps aside. Without a walking person
-(``|w|`` below ``evade_min_speed_mps``) it is a straight retreat ``v = -s p^``. The side of
+(``|v_p|`` below ``evade_min_speed_mps``) it is a straight retreat ``v = -s p^``. The side of
 ``n^`` is committed when an evasion starts (the sign of the robot's offset from the person's
 line, the walker's left when on it) and kept until the evasion ends: a person walking straight
 at the robot puts it near the line, where noise would otherwise flip the side every frame and
@@ -173,16 +173,16 @@ class FollowServo:
         if p.size < 2 or not np.all(np.isfinite(p[:2])):
             return self._stop(math.nan, math.nan, "invalid", f"person position {p} not finite")
         px, py = float(p[0]), float(p[1])
-        w = np.zeros(2)  # (2,) person velocity [m/s], base axes; zero if unknown
+        v_p = np.zeros(2)  # (2,) person velocity [m/s], base axes; zero if unknown
         if velocity_b is not None:
             wv = np.asarray(velocity_b, dtype=float).ravel()
             if wv.size >= 2 and np.all(np.isfinite(wv[:2])):
-                w = wv[:2].copy()
-        nominal = self._nominal(px, py, w if velocity_b is not None else None)
-        return self._keep_clear(np.array([px, py]), w, nominal)
+                v_p = wv[:2].copy()
+        nominal = self._nominal(px, py, v_p if velocity_b is not None else None)
+        return self._keep_clear(np.array([px, py]), v_p, nominal)
 
-    def _nominal(self, px: float, py: float, w: np.ndarray | None) -> FollowCommand:
-        """The follow law without the safety check (``w``: person velocity or None)."""
+    def _nominal(self, px: float, py: float, v_p: np.ndarray | None) -> FollowCommand:
+        """The follow law without the safety check (``v_p``: person velocity or None)."""
         cfg = self.config
         d = math.hypot(px, py)
         bearing = math.atan2(py, px)
@@ -206,8 +206,8 @@ class FollowServo:
         if not cfg.allow_reverse and e[1] < 0.0:
             e[1] = 0.0  # visp_naoqi: Z = Z* when nearer and not reversing
         dsdt = np.zeros(2)
-        if cfg.feedforward and w is not None:
-            dsdt = np.array([(py * w[0] - px * w[1]) / (px * px), w[0] / px])
+        if cfg.feedforward and v_p is not None:
+            dsdt = np.array([(py * v_p[0] - px * v_p[1]) / (px * px), v_p[0] / px])
         L = self.interaction_matrix(x, Z)
         lam = cfg.gain(float(np.linalg.norm(e)))
         rhs = -(lam * e + dsdt)
@@ -239,9 +239,9 @@ class FollowServo:
         return float(np.linalg.norm(p + r * t))
 
     def evasion_velocity(
-        self, p: np.ndarray, w: np.ndarray, side: float | None = None
+        self, p: np.ndarray, v_p: np.ndarray, side: float | None = None
     ) -> np.ndarray:
-        """(2,) [m/s] evasive base velocity ``a w^ + sqrt(s^2 - a^2) n^`` (module docstring).
+        """(2,) [m/s] evasive base velocity ``a v_p^ + sqrt(s^2 - a^2) n^`` (module docstring).
 
         ``side``: +1 / -1 puts ``n^`` on the walker's left / right whatever the offset says;
         None takes the offset's side.
@@ -250,31 +250,31 @@ class FollowServo:
         s = cfg.max_linear_mps
         d = float(np.linalg.norm(p))
         p_hat = p / d if d > 1e-9 else np.array([1.0, 0.0])
-        vp = float(np.linalg.norm(w))
-        if vp < cfg.evade_min_speed_mps or float(w @ p_hat) >= 0.0:
+        vp = float(np.linalg.norm(v_p))
+        if vp < cfg.evade_min_speed_mps or float(v_p @ p_hat) >= 0.0:
             return -s * p_hat  # not walking at the robot: straight retreat
-        w_hat = w / vp
-        left = np.array([-w_hat[1], w_hat[0]])  # the walker's left
+        vp_hat = v_p / vp
+        left = np.array([-vp_hat[1], vp_hat[0]])  # the walker's left
         if side is None:
-            side = self.offset_side(p, w)
+            side = self.offset_side(p, v_p)
         n_hat = math.copysign(1.0, side) * left
         a = min(s * s / vp, vp, s)
-        return a * w_hat + math.sqrt(max(s * s - a * a, 0.0)) * n_hat
+        return a * vp_hat + math.sqrt(max(s * s - a * a, 0.0)) * n_hat
 
     @staticmethod
-    def offset_side(p: np.ndarray, w: np.ndarray) -> float:
+    def offset_side(p: np.ndarray, v_p: np.ndarray) -> float:
         """+1 if the robot (at ``-p`` from the person) is on the walker's left, else -1.
 
         On the line (offset below 1 mm) the walker's left: +1.
         """
-        wx, wy = float(w[0]), float(w[1])
+        wx, wy = float(v_p[0]), float(v_p[1])
         vp = math.hypot(wx, wy)
         if vp < 1e-9:
             return 1.0
-        cross = (wx * -float(p[1]) - wy * -float(p[0])) / vp  # w^ x (-p): offset to the left
+        cross = (wx * -float(p[1]) - wy * -float(p[0])) / vp  # v_p^ x (-p): offset to the left
         return -1.0 if cross < -1e-3 else 1.0
 
-    def _keep_clear(self, p: np.ndarray, w: np.ndarray, nominal: FollowCommand) -> FollowCommand:
+    def _keep_clear(self, p: np.ndarray, v_p: np.ndarray, nominal: FollowCommand) -> FollowCommand:
         """Replace ``nominal`` by an evasion when the person is or will be too near."""
         cfg = self.config
         d = float(np.linalg.norm(p))
@@ -285,16 +285,16 @@ class FollowServo:
                 return self._stop(d, bearing, "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m")
             return nominal
         p_hat = p / d if d > 1e-9 else np.array([1.0, 0.0])
-        closing = -float(w @ p_hat)  # [m/s] the person's own speed towards the robot
+        closing = -float(v_p @ p_hat)  # [m/s] the person's own speed towards the robot
         v_nom = np.array(nominal.base_velocity[:2])
-        d_pred = self.closest_approach(p, w - v_nom)
+        d_pred = self.closest_approach(p, v_p - v_nom)
         clear = cfg.safety_distance_m + cfg.evade_margin_m
         if not too_close and (closing < cfg.evade_min_speed_mps or d_pred >= clear):
             self._side = None
             return nominal
         if self._side is None:
-            self._side = self.offset_side(p, w)
-        v = self.evasion_velocity(p, w, self._side)
+            self._side = self.offset_side(p, v_p)
+        v = self.evasion_velocity(p, v_p, self._side)
         wz = float(np.clip(cfg.turn_gain * bearing, -cfg.max_angular_rps, cfg.max_angular_rps))
         if too_close:
             status, reason = "too_close", f"{d:.2f} m < {cfg.safety_distance_m} m: backing off"

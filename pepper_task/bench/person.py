@@ -16,7 +16,7 @@ episodes of the MuJoCo world, one after the other in the same worker:
 2. **deliver** (the mission's world, :func:`pepper_task.mission.make_world`): the box is
    grasped and lifted by :func:`pepper_task.scripted.scripted_grasp` (set-up, reads the simulator's
    truth), the head is put where stages 1-5 leave it, then the mission's own ``6 Deliver``
-   subtree (:func:`trees.mission.build_mission_tree`, its last stage) runs on the stage-6
+   subtree (:func:`trees.stages.build_stage` of the stage table's "deliver") runs on the stage-6
    modules of :func:`pepper_task.wiring.build_mission` with the mission's
    ``[delivery]`` and ``[tree]`` settings, until it ends or its stage timeout. The simulated
    person takes the box when it is released within reach (:class:`sim.handover.PersonHandover`).
@@ -323,8 +323,9 @@ def run_delivery_trial(
     from sim.ground_truth import GroundTruth
     from sim.handover import PersonHandover
     from sim.robot import SimRobot
-    from trees.mission import build_mission_tree
+    from trees.clock import robot_clock
     from trees.runner import run_tree
+    from trees.stages import StageContext, build_stage
 
     config = load_config(config_path)
     tree_cfg = config.tree
@@ -339,8 +340,8 @@ def run_delivery_trial(
         handover = PersonHandover(world)
         grasp = scripted_grasp(robot, truth)  # set-up: the box lifted in the right hand
         robot.teleport(dict(getattr(config.servo, "head_posture", ())))  # after stages 1-5
-        tree = build_mission_tree(_delivery_modules(robot, truth, config, seed), tree_cfg)
-        stage6 = next(c for c in tree.children if c.name == "6 Deliver")
+        modules = _delivery_modules(robot, truth, config, seed)
+        stage6 = build_stage("deliver", StageContext(modules, tree_cfg, robot_clock(robot)))
         reset_blackboard()
         stage6.setup_with_descendants()
         distances: list[float] = []

@@ -10,18 +10,14 @@ the release check's box tracker, which is the labelled truth test mode (top came
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
-from py_trees.composites import Selector, Sequence
 
 from behaviours.common import reset_blackboard
-from behaviours.follow_person import FollowPerson
-from behaviours.play_motion import PlayMotion
-from behaviours.search import Search
-from behaviours.set_hand import SetHand
-from behaviours.track_person import TrackPerson
 from pepper_task.config import TreeConfig
 from pepper_task.scripted import scripted_grasp
 from pepper_task.truth_perception import TruthBoxTracker
@@ -38,53 +34,24 @@ from sim.person_scenarios import use_path
 from sim.robot import SimRobot
 from sim.world import World, WorldConfig
 from trees.clock import robot_clock
-from trees.recovery import Recovery
+from trees.modules import unwired_modules
 from trees.runner import run_tree
+from trees.stages import StageContext, build_stage
 from trees.timeout import SimTimeout
 
 
 def deliver_subtree(robot: SimRobot, m: DeliveryModules, cfg: TreeConfig) -> SimTimeout:
-    """trees/mission.py's "6 Deliver" without the grasp watch (the same leaves)."""
-    clock = robot_clock(robot)
-    age, r = cfg.camera_timeout, cfg.retries
-
-    def find_person(suffix: str) -> Selector:
-        return Selector(
-            f"FindPerson{suffix}",
-            memory=False,
-            children=[
-                TrackPerson(f"Person?{suffix}", robot, m.person_tracker, max_age=age),
-                Search(f"SearchPerson{suffix}", robot, m.person_search, target="person"),
-            ],
-        )
-
-    follow = Recovery(
-        "FollowRecovery",
-        child=Sequence(
-            "FollowLoop",
-            memory=False,
-            children=[
-                TrackPerson("Person? follow", robot, m.person_tracker, max_age=age),
-                FollowPerson("FollowPerson", robot, m.follow),
-            ],
-        ),
-        recovery=find_person(" again"),
-        num_retries=r.follow,
-        clock=clock,
-        stage="follow",
+    """The mission's "6 Deliver", built alone from the stage table on the stage-6 modules."""
+    modules = replace(
+        unwired_modules(),
+        robot=robot,
+        person_tracker=m.person_tracker,
+        follow=m.follow,
+        person_search=m.person_search,
+        present=m.present,
+        retract=m.retract,
     )
-    seq = Sequence(
-        "DeliverSeq",
-        memory=True,
-        children=[
-            find_person(""),
-            follow,
-            PlayMotion("PresentBox", robot, m.present),
-            SetHand("ReleaseBox", robot, 0.0, cfg.hand_settle_time),
-            PlayMotion("RetractArm", robot, m.retract),
-        ],
-    )
-    return SimTimeout("6 Deliver", seq, cfg.timeouts.deliver, clock, "deliver")
+    return build_stage("deliver", StageContext(modules, cfg, robot_clock(robot)))
 
 
 def _run_delivery(
