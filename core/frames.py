@@ -29,14 +29,15 @@ expressed in the camera frame). Quaternions, where used, are (w, x, y, z) as in 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
-#: Below this angle [rad] the log's theta/sin(theta) is taken as 1 (Pinocchio's threshold,
-#: ``TaylorSeriesExpansion::precision<3>``: eps^(1/3)).
-_LOG_TAYLOR = float(np.finfo(float).eps ** (1.0 / 3.0))
-#: Below this angle [rad] exp uses its Taylor series.
-_EXP_TAYLOR = 1e-4
+_EPS = float(np.finfo(float).eps)
+#: Thresholds of the Taylor branches, Pinocchio's ``TaylorSeriesExpansion::precision<k>()`` =
+#: eps^(1/(k+1)): exp below eps^(1/4) [rad], log below eps^(1/3).
+_EXP_TAYLOR = _EPS**0.25
+_LOG_TAYLOR = _EPS ** (1.0 / 3.0)
 
 
 def make_pose(R: np.ndarray | None = None, t: np.ndarray | None = None) -> np.ndarray:
@@ -64,49 +65,104 @@ def inv(aMb: np.ndarray) -> np.ndarray:
     return make_pose(R.T, -R.T @ t)
 
 
+def _sq3(a: Sequence[float]) -> float:
+    """``|a|^2`` of a 3-vector, summed as Eigen sums it (so the log and exp below agree with
+    Pinocchio's to the last bit)."""
+    return (a[0] * a[0] + a[1] * a[1]) + a[2] * a[2]
+
+
+def _cross3(a: Sequence[float], b: Sequence[float]) -> list[float]:
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+
+
+def _renormalized(R: np.ndarray) -> list[list[float]]:
+    """``R`` made a rotation again: columns 0 and 1 normalised, ``c2 = c0 x c1``,
+    ``c0 = c1 x c2`` (Pinocchio's ``renormalize_rotation_matrix``)."""
+    c0 = [float(R[0, 0]), float(R[1, 0]), float(R[2, 0])]
+    c1 = [float(R[0, 1]), float(R[1, 1]), float(R[2, 1])]
+    n0, n1 = math.sqrt(_sq3(c0)), math.sqrt(_sq3(c1))
+    c0 = [x / n0 for x in c0]
+    c1 = [x / n1 for x in c1]
+    c2 = _cross3(c0, c1)
+    c0 = _cross3(c1, c2)
+    return [[c0[i], c1[i], c2[i]] for i in range(3)]
+
+
+def _log_near_pi(R: list[list[float]], tr: float) -> np.ndarray:
+    """theta*u for theta near pi: the axis from the largest ``2 R_ii - tr + 1`` (the
+    quaternion's largest vector component), theta = 2 atan2(|q_v|, q_w)."""
+    vals = [2.0 * R[i][i] - tr + 1.0 for i in range(3)]
+    i0 = max(range(3), key=lambda i: (vals[i], -i))  # the first of the largest
+    i1, i2 = (i0 + 1) % 3, (i0 + 2) % 3
+    s = math.sqrt(vals[i0] + _EPS + _EPS * _EPS) * (1.0 if R[i2][i1] >= R[i1][i2] else -1.0)
+    axis = [0.0, 0.0, 0.0]
+    axis[i0] = s / 2.0
+    axis[i1] = 1.0 / (2.0 * s) * (R[i1][i0] + R[i0][i1])
+    axis[i2] = 1.0 / (2.0 * s) * (R[i2][i0] + R[i0][i2])
+    w = 1.0 / (2.0 * s) * (R[i2][i1] - R[i1][i2])
+    norm = math.sqrt(_sq3(axis))
+    theta = 2.0 * math.atan2(norm, w)
+    return np.array([theta * (a / norm) for a in axis])
+
+
 def thetau(R: np.ndarray) -> np.ndarray:
     r"""Rotation vector theta*u (3,) of a rotation matrix, theta in [0, pi] (SO(3) log).
 
     .. math:: \theta = \arccos\frac{\operatorname{tr} R - 1}{2},\qquad
-              \theta u = \frac{\theta}{2 \sin\theta}\,(R - R^T)^\vee
+              \theta u = \frac{\theta}{\sin\theta}\,\tfrac12 (R - R^T)^\vee
 
-    Near pi (theta >= pi - 0.01) the axis comes from the diagonal,
-    ``u_i^2 theta^2 = (R_ii + cos(theta - pi)) theta^2 / (1 + cos(theta - pi))``, its signs from
-    the skew part: Pinocchio's ``log3`` (Sola et al. 2018, eq. 18), which it agrees with to
-    1e-13 (tests/core/test_frames.py).
+    on ``R`` re-orthonormalised first; near theta = 0 the factor is its series
+    ``1 + |a|^2/6 + 3|a|^4/40`` (``a = (R - R^T)^vee / 2``), near pi the axis comes from the
+    diagonal (:func:`_log_near_pi`). The algorithm and its branches are Pinocchio's ``log3``,
+    which this agrees with to the last bit (tests/core/test_frames.py), so that the servo's
+    error is the same whether the laws run on this or on Pinocchio.
     """
-    R = np.asarray(R, dtype=float)
-    tr = float(R[0, 0] + R[1, 1] + R[2, 2])
-    theta = 0.0 if tr >= 3.0 else math.pi if tr <= -1.0 else math.acos(0.5 * (tr - 1.0))
-    if theta >= math.pi - 1e-2:
-        cphi = math.cos(theta - math.pi)
-        beta = theta * theta / (1.0 + cphi)
-        signs = (R[2, 1] > R[1, 2], R[0, 2] > R[2, 0], R[1, 0] > R[0, 1])
-        out = np.empty(3)
-        for i, positive in enumerate(signs):
-            sq = (float(R[i, i]) + cphi) * beta
-            out[i] = (1.0 if positive else -1.0) * (math.sqrt(sq) if sq > 0.0 else 0.0)
-        return out
-    k = 0.5 * (theta / math.sin(theta) if theta > _LOG_TAYLOR else 1.0)
-    return np.array([k * (R[2, 1] - R[1, 2]), k * (R[0, 2] - R[2, 0]), k * (R[1, 0] - R[0, 1])])
+    Rn = _renormalized(np.asarray(R, dtype=float))
+    tr = Rn[0][0] + (Rn[1][1] + Rn[2][2])
+    cos_value = (tr - 1.0) / 2.0
+    if cos_value < -1.0 + _LOG_TAYLOR:
+        return _log_near_pi(Rn, tr)
+    series = math.sqrt(2.0 * (1.0 - cos_value) + _EPS * _EPS)  # theta near 0 or pi
+    if tr > 3.0 - _LOG_TAYLOR:
+        theta = series
+    else:
+        theta = math.acos(cos_value) if tr >= -1.0 + _LOG_TAYLOR else math.pi - series
+    a = [0.5 * (Rn[2][1] - Rn[1][2]), 0.5 * (Rn[0][2] - Rn[2][0]), 0.5 * (Rn[1][0] - Rn[0][1])]
+    n2 = _sq3(a)
+    k = theta / math.sin(theta) if theta >= _LOG_TAYLOR else 1.0 + n2 / 6.0 + n2 * n2 * 3.0 / 40.0
+    return np.array([k * a[0], k * a[1], k * a[2]])
 
 
 def exp_rot(w: np.ndarray) -> np.ndarray:
     r"""Rotation matrix of the rotation vector ``w`` (3,) (SO(3) exp, Rodrigues).
 
-    .. math:: R = I + \frac{\sin\theta}{\theta}[w]_\times
-              + \frac{1 - \cos\theta}{\theta^2}[w]_\times^2,\qquad \theta = \|w\|
+    .. math:: R = \cos\theta\, I + \frac{\sin\theta}{\theta}[w]_\times
+              + \frac{1 - \cos\theta}{\theta^2}\, w w^T,\qquad \theta = \|w\|
+
+    with the series of the three factors below eps^(1/4) (Pinocchio's ``exp3``, which this
+    agrees with to the last bit).
     """
-    w = np.asarray(w, dtype=float).reshape(3)
-    t2 = float(w @ w)
-    if t2 < _EXP_TAYLOR**2:
-        a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
-        b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
+    v = np.asarray(w, dtype=float).reshape(3)
+    v0, v1, v2 = float(v[0]), float(v[1]), float(v[2])
+    t2 = _sq3((v0, v1, v2))
+    t = math.sqrt(t2)
+    if t > _EXP_TAYLOR:
+        st, ct = math.sin(t), math.cos(t)
+        a_vxvx, a_vx = (1.0 - ct) / t2, st / t
     else:
-        t = math.sqrt(t2)
-        a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
-    K = skew(w)
-    return np.eye(3) + a * K + b * (K @ K)
+        a_vxvx, a_vx, ct = 0.5 - t2 / 24.0, 1.0 - t2 / 6.0, 1.0 - t2 / 2.0
+    av = (a_vxvx * v0, a_vxvx * v1, a_vxvx * v2)
+    R = np.array([[av[i] * vj for vj in (v0, v1, v2)] for i in range(3)])
+    R[0, 1] -= a_vx * v2
+    R[1, 0] += a_vx * v2
+    R[0, 2] += a_vx * v1
+    R[2, 0] -= a_vx * v1
+    R[1, 2] -= a_vx * v0
+    R[2, 1] += a_vx * v0
+    R[0, 0] += ct
+    R[1, 1] += ct
+    R[2, 2] += ct
+    return R
 
 
 def skew(v: np.ndarray) -> np.ndarray:

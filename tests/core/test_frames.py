@@ -36,17 +36,20 @@ def test_interpolate_pose_ends_and_midpoint() -> None:
     np.testing.assert_allclose(M[:3, 3], 0.5 * (A[:3, 3] + B[:3, 3]), atol=1e-12)
 
 
-def test_log_and_exp_agree_with_pinocchio() -> None:
-    """core.frames' SO(3) log/exp (numpy) against Pinocchio's log3/exp3 (servo's model uses
-    Pinocchio): small, medium, near-pi and pi rotations."""
+def test_log_and_exp_agree_with_pinocchio_to_the_last_bit() -> None:
+    """core.frames' SO(3) log/exp (no Pinocchio) give Pinocchio's log3/exp3 bit for bit, from
+    tiny to near-pi rotations and on slightly non-orthogonal matrices (as products of poses
+    are): the servo's errors are the same on either."""
     import pinocchio as pin
 
     rng = np.random.default_rng(3)
-    for magnitude in (0.0, 1e-9, 1e-5, 1e-3, 0.1, 1.0, 3.0, math.pi - 0.02, math.pi - 1e-4):
-        for _ in range(200):
+    magnitudes = (0.0, 1e-9, 1e-6, 5e-5, 2e-4, 1e-3, 0.1, 1.0, 3.0, math.pi - 1e-3, math.pi - 1e-6)
+    for magnitude in magnitudes:
+        for _ in range(300):
             u = rng.normal(size=3)
             w = magnitude * u / np.linalg.norm(u)
-            np.testing.assert_allclose(exp_rot(w), pin.exp3(w), rtol=0, atol=1e-14)
-            R = pin.exp3(w)
-            np.testing.assert_allclose(thetau(R), pin.log3(R), rtol=0, atol=1e-11)
-            np.testing.assert_allclose(exp_rot(thetau(R)), R, rtol=0, atol=1e-10)  # near pi
+            assert np.array_equal(exp_rot(w), pin.exp3(w))
+            R = pin.exp3(w) + rng.normal(size=(3, 3)) * 1e-12 * rng.integers(0, 2)
+            assert np.array_equal(thetau(R), pin.log3(R)), (magnitude, R)
+            np.testing.assert_allclose(exp_rot(thetau(R)), R, rtol=0, atol=1e-9)
+    assert np.array_equal(thetau(np.diag([1.0, -1.0, -1.0])), pin.log3(np.diag([1.0, -1.0, -1.0])))
