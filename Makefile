@@ -34,10 +34,10 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: setup
-	$(BIN)/pepper-task run --seed $(SEED) --out $(OUT)
+	$(BIN)/pepper-task run --seed $(SEED) --out $(OUT) --overwrite
 
 sim-check: setup
-	$(BIN)/pepper-task sim-check --out out/sim-check
+	$(BIN)/pepper-task sim-check --out out/sim-check --overwrite
 
 lint: setup
 	$(BIN)/ruff check .

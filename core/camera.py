@@ -56,3 +56,22 @@ class CameraIntrinsics:
         return CameraIntrinsics(
             self.px * sx, self.py * sy, self.u0 * sx, self.v0 * sy, width, height
         )
+
+
+def plane_view_distance(wMc: np.ndarray, K: CameraIntrinsics, plane_z: float) -> float:
+    """Farthest horizontal distance [m] from the camera at which it sees the plane ``z = plane_z``.
+
+    The image's top row is the view's far edge: its centre pixel ``(u0, 0)`` back-projects to
+    the ray ``d_c = (0, -v0 / py, 1)`` in the optical frame (``wMc`` (4, 4): the camera in the
+    world, z up). The ray meets the plane at ``s = (plane_z - c_z) / d_z`` and the distance is
+    ``s * ||d_xy||``; ``inf`` when that ray does not descend to the plane (it sees the plane
+    out to the horizon), 0 when the camera is not above the plane.
+    """
+    c = wMc[:3, 3]
+    if c[2] <= plane_z:
+        return 0.0
+    d = wMc[:3, :3] @ np.array([0.0, -K.v0 / K.py, 1.0])
+    if d[2] >= 0.0:
+        return float("inf")
+    s = (plane_z - c[2]) / d[2]
+    return float(s * np.hypot(d[0], d[1]))

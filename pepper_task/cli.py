@@ -13,6 +13,8 @@ import importlib
 import importlib.util
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
 
 from core.errors import ConfigError, PepperTaskError
 
@@ -38,6 +40,13 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def _get_values(self, action: argparse.Action, arg_strings: list[str]) -> Any:
+        # CPython 3.11-3.12 drop a value "--" (``--seed=--``) and hand the action an empty
+        # list instead of an error; found by tests/pepper_task/test_cli_properties.py
+        if action.nargs is None and arg_strings == ["--"] and action.option_strings:
+            self.error(f"argument {'/'.join(action.option_strings)}: expected one value, got '--'")
+        return super()._get_values(action, arg_strings)
 
 
 def _available(table: dict[str, tuple[str, str]]) -> dict[str, tuple[str, str]]:
@@ -85,8 +94,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     configure_headless_gl()
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser(argv)
+    if not argv:  # bare ``pepper-task``: the usage and the commands, not just an error
+        parser.print_help(sys.stderr)
+        return 2
     args = parser.parse_args(argv)
     try:
+        if args.command == "bench":
+            _check_bench_output(args)
         return int(args._main(args) or 0)
     except ConfigError as exc:
         print(f"pepper-task: error: {exc}", file=sys.stderr)
@@ -97,6 +111,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("pepper-task: interrupted", file=sys.stderr)
         return 130
+
+
+def _check_bench_output(args: argparse.Namespace) -> None:
+    """A benchmark's ``--out`` must be writable before it runs (its results are never lost:
+    it writes them with :func:`pepper_task.outputs.write_result`). ``bench mission`` writes a
+    folder, the others a JSON file."""
+    from pepper_task.outputs import check_writable
+
+    out = getattr(args, "out", None)
+    if out is not None:
+        check_writable(Path(out), "dir" if args.benchmark == "mission" else "file")
 
 
 if __name__ == "__main__":

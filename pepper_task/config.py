@@ -302,8 +302,11 @@ class WorldSection(PlainData):
     person_start_time: float = 0.0  # [s] when the person starts walking
     person_gives_way: bool = True  # false: the person walks through the robot (sim.person)
     calibration_scale: float = 1.0  # CalibrationError.sample scale (1: ~1 deg, ~1 cm)
+    # the hand plate's markers (sim.hand_plate): the thesis's roundels, or a QR / ArUco code
+    hand_markers: str = "roundels"
 
     def __post_init__(self) -> None:
+        from sim.hand_plate import HAND_MARKERS
         from sim.person import SCENARIOS
 
         for name in (
@@ -320,6 +323,11 @@ class WorldSection(PlainData):
         require(self.robot_distance_range[0] > 0.0, "robot_distance_range", "must be > 0 m")
         require(self.light_range[0] > 0.0, "light_range", "light factors must be > 0")
         require(len(self.person_kinds) > 0, "person_kinds", "need at least one kind")
+        require(
+            self.hand_markers in HAND_MARKERS,
+            "hand_markers",
+            f"must be one of {', '.join(HAND_MARKERS)}, got {self.hand_markers!r}",
+        )
         for kind in self.person_kinds:
             require(
                 kind in SCENARIOS,
@@ -360,6 +368,7 @@ class WorldSection(PlainData):
             "person": self.person_kind(seed),
             "person_start_time": self.person_start_time,
             "person_yield": YieldConfig(enabled=self.person_gives_way),
+            "hand_markers": self.hand_markers,
         }
         known = {f.name for f in dataclasses.fields(WorldConfig)}
         if "robot_placement" in known:  # the world draws the start pose relative to the box

@@ -84,16 +84,25 @@ class MissionSetup:
         return self.mission.modules.hand_servo.servo.oMhd
 
 
-def _trackers(perception: str, robot: Any, truth: Any) -> tuple[Any, Any]:
-    """The box and hand trackers: real perception, or the labelled truth TEST MODE."""
+def _trackers(perception: str, robot: Any, truth: Any, hand_markers: str) -> tuple[Any, Any]:
+    """The box and hand trackers: real perception (the hand tracker of the plate's
+    ``hand_markers``), or the labelled truth TEST MODE."""
     if perception == "truth":
         from pepper_task.truth_perception import TruthBoxTracker, TruthHandTracker
 
         return TruthBoxTracker(truth), TruthHandTracker(truth)
     from perception.box_tracker import BoxTracker
-    from perception.hand_tracker import HandTracker
 
-    return BoxTracker(), HandTracker(robot.camera_intrinsics("CameraBottom"))
+    return BoxTracker(), hand_tracker(hand_markers, robot.camera_intrinsics("CameraBottom"))
+
+
+def hand_tracker(hand_markers: str, intrinsics: Any) -> Any:
+    """The hand tracker of the plate's ``hand_markers`` (``[world] hand_markers``)."""
+    from perception.hand_tracker import HandTracker
+    from perception.qr_hand_tracker import ArucoHandTracker, QrHandTracker
+
+    trackers = {"roundels": HandTracker, "qr": QrHandTracker, "aruco": ArucoHandTracker}
+    return trackers[hand_markers](intrinsics)
 
 
 def build_setup(
@@ -117,7 +126,7 @@ def build_setup(
     truth = GroundTruth(world)
     handover = PersonHandover(world)
     model = KinematicModel(controller_calibration(seed, config.world.calibration_scale))
-    box_tracker, hand_tracker = _trackers(perception, robot, truth)
+    box_tracker, hand_tracker = _trackers(perception, robot, truth, config.world.hand_markers)
     # the retract confirms the release by vision with a box tracker of its own on the
     # release camera (the person holds the box up ahead)
     settings = Settings.of(config, method)

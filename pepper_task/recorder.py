@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from py_trees.common import Status
 
 from behaviours import keys
 from behaviours.common import read
-from trees.report import statuses
+from trees.report import retries_per_stage, statuses
 from trees.stages import STAGE_TABLE
 
 #: series name -> blackboard key of the task errors the run logs and plots
@@ -76,6 +77,7 @@ class Recorder:
         self._last_print = -1.0
         self._last_gif = -1.0
         self.evaluate: Any = None  # () -> dict of truth figures logged per tick (evaluation)
+        self.wall0 = time.perf_counter()  # [s] wall clock at the start, for the progress line
 
     def value(self, key: str) -> Any:
         """A blackboard value (its initial value before the first write)."""
@@ -145,13 +147,8 @@ class Recorder:
         self._q_prev, self._odo_prev, self._t_prev = q, odo, t
 
     def _print_progress(self, root: Any, t: float, stage: str, errors: dict[str, float]) -> None:
-        err = ""
-        for prefix, (a, b) in PROGRESS_ERRORS.items():
-            if stage.startswith(prefix) and math.isfinite(errors[a]):
-                err = f" |t|={1000 * errors[a]:.1f} mm theta={math.degrees(errors[b]):.2f} deg"
-        leaf = next((n for n in reversed(list(root.iterate())) if n.status == Status.RUNNING), None)
-        msg = f"{leaf.name}: {leaf.feedback_message}" if leaf is not None else ""
-        print(f"[t={t:6.1f}s] {stage:<14} {root.status.name:<8}{err}  {msg}"[:160], flush=True)
+        wall = time.perf_counter() - self.wall0
+        print(progress_line(root, t, wall, stage, errors), flush=True)
 
     def _keep_frame(self, t: float, stage: str) -> None:
         frame = self.robot.camera_frame("CameraBottom")
@@ -159,7 +156,11 @@ class Recorder:
             return
         from pepper_task.video import annotate
 
-        box, hand = self.trackers.box.last, self.trackers.hand.last
+        # only what the trackers reported on THIS image: an older observation is not drawn
+        box, hand = (
+            obs if obs is not None and getattr(obs, "stamp", None) == frame.stamp else None
+            for obs in (self.trackers.box.last, self.trackers.hand.last)
+        )
         self.frames.append(
             annotate(frame.image, frame.intrinsics, box, hand, f"t={t:5.1f}s {stage}")
         )
@@ -167,6 +168,22 @@ class Recorder:
     def close(self) -> None:
         """Close the per-tick log."""
         self.ticks_file.close()
+
+
+def progress_line(root: Any, t: float, wall: float, stage: str, errors: dict[str, float]) -> str:
+    """The live progress line: sim and wall time, stage, its task error (when it has one and
+    it is measured), the retries so far, and the running leaf with its feedback (if any)."""
+    err = ""
+    for prefix, (a, b) in PROGRESS_ERRORS.items():
+        if stage.startswith(prefix) and math.isfinite(errors[a]):
+            err = f" |t|={1000 * errors[a]:.1f} mm theta={math.degrees(errors[b]):.2f} deg"
+    retries = sum(retries_per_stage(root).values())
+    tip = root.tip()
+    leaf = ""
+    if tip is not None and tip is not root:
+        leaf = f"  {tip.name}: {tip.feedback_message}" if tip.feedback_message else f"  {tip.name}"
+    head = f"[sim {t:6.1f} s, wall {wall:6.1f} s] {stage:<14}{err} retries {retries}"
+    return (head + leaf)[:160]
 
 
 class GraspWatch:

@@ -4,13 +4,18 @@
 and failure, one entry per stage of :data:`trees.stages.STAGE_TABLE` (status, sim time,
 retries, the final task errors the controller measured and, for the hand stage, the error
 against the truth), the grasp and delivery evaluation, the calibration error of the
-controller's model and the episode. Truth enters only the evaluation fields.
+controller's model and the episode. Truth enters only the evaluation fields, and the
+names say which is which: ``final_estimate_*`` is what the controller measured (vision),
+``final_truth_*`` is the error against the simulator's truth. The README lists every field.
 """
 
 from __future__ import annotations
 
 import math
+import subprocess
 from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -37,6 +42,68 @@ def calibration_summary(calibration: Any) -> dict[str, float]:
             math.degrees(float(np.linalg.norm(calibration.camera_rotation))), 4
         ),
     }
+
+
+def calibration_data(calibration: Any) -> dict[str, Any]:
+    """The controller's model error in full, as JSON: joint offsets [rad] and link-length
+    errors [1] per joint name, camera mount translation [m] and rotation vector [rad]."""
+    return {
+        "joint_offsets_rad": {k: float(v) for k, v in calibration.joint_offsets.items()},
+        "link_scales": {k: float(v) for k, v in calibration.link_scales.items()},
+        "camera_translation_m": [float(v) for v in calibration.camera_translation],
+        "camera_rotation_rad": [float(v) for v in calibration.camera_rotation],
+    }
+
+
+def code_version() -> dict[str, Any]:
+    """The installed package version, and the git commit (and whether the work tree has local
+    changes) when the code runs from a git checkout; None where unknown."""
+    try:
+        version: str | None = metadata.version("pepper-task")
+    except metadata.PackageNotFoundError:
+        version = None
+    here = Path(__file__).resolve().parent.parent
+
+    def git(*words: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", "-C", str(here), *words], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    commit = git("rev-parse", "HEAD")
+    dirty = git("status", "--porcelain", "--untracked-files=no") if commit else None
+    return {
+        "version": version,
+        "git_commit": commit,
+        "git_dirty": None if dirty is None else bool(dirty),
+    }
+
+
+def far_start_explanation(run: RunResult) -> str | None:
+    """Why the box was never found, when the robot started too far to see the table top:
+    its start distance against how far the bottom camera sees the table (at the search's
+    head posture, :func:`core.camera.plane_view_distance`). None when that is not the case."""
+    from core.camera import plane_view_distance
+    from sim.world import INTRINSICS, TABLE_TOP_Z
+
+    wMc = run.evaluation.get("search_wMc")
+    if wMc is None or run.recorder.stages.get("init_tracker", {}).get("status") != "FAILURE":
+        return None
+    box, robot = run.setup.world.episode.box_xyyaw, run.setup.world.episode.robot_xyyaw
+    start = float(np.hypot(box[0] - robot[0], box[1] - robot[1]))  # [m] base to box
+    reach = plane_view_distance(wMc, INTRINSICS["CameraBottom"], TABLE_TOP_Z)  # [m] from camera
+    to_camera = float(np.hypot(*(wMc[:2, 3] - robot[:2])))  # [m] base centre to camera
+    sees = reach + to_camera  # [m] from the base centre
+    if start <= sees:
+        return None
+    return (
+        f"the box was never seen; the robot starts {start:.2f} m away, the bottom camera sees "
+        f"the table from at most {sees:.2f} m (bring the start closer: [world] "
+        "robot_distance_range)"
+    )
 
 
 def release_report(check: Any) -> dict[str, Any] | None:
@@ -67,6 +134,7 @@ class RunResult:
     failure: str | None
     evaluation: dict[str, Any] = field(default_factory=dict)  # truth figures of the run
     wall_time_s: float = 0.0
+    config: dict[str, Any] | None = None  # the configuration used (Config.to_dict())
 
 
 def _mm_deg(t: float, r: float) -> tuple[float | None, float | None]:
@@ -101,13 +169,11 @@ def stage_entries(run: RunResult, success: bool) -> tuple[list[dict[str, Any]], 
             failure_stage = s.label
         if s.label in finals:
             t_key, r_key = finals[s.label]
-            entry["final_t_mm"], entry["final_r_deg"] = _mm_deg(rec.value(t_key), rec.value(r_key))
+            t_mm, r_deg = _mm_deg(rec.value(t_key), rec.value(r_key))
+            entry["final_estimate_t_mm"], entry["final_estimate_r_deg"] = t_mm, r_deg
         if s.label == "hand_servo" and "hand_truth" in run.evaluation:
-            te, re = run.evaluation["hand_truth"]
-            entry["truth_t_mm"], entry["truth_r_deg"] = (
-                round(1000 * te, 2),
-                round(math.degrees(re), 3),
-            )
+            t_mm, r_deg = _mm_deg(*run.evaluation["hand_truth"])
+            entry["final_truth_t_mm"], entry["final_truth_r_deg"] = t_mm, r_deg
         entries.append(entry)
     if failure_stage is None and not success:
         ran = [e["name"] for e in entries if e["status"] != "NOT_RUN"]
@@ -119,12 +185,16 @@ def _evaluation(run: RunResult, delivered: bool, box_z: float) -> dict[str, Any]
     setup = run.setup
     return {
         "box_delivered_to_person": delivered,
-        "handover_time_s": setup.handover.taken_at,
+        "handover_time_s": _rounded(setup.handover.taken_at),
         "box_height_m": round(box_z, 4),
         "box_height_above_table_m": round(setup.truth.box_height_above_table(), 4),
-        "box_removed_at_s": run.evaluation.get("box_removed_at"),
-        "calibration": repr(setup.model.calibration),
+        "box_removed_at_s": _rounded(run.evaluation.get("box_removed_at")),
+        "calibration": calibration_data(setup.model.calibration),
     }
+
+
+def _rounded(t: float | None, digits: int = 3) -> float | None:
+    return None if t is None else round(float(t), digits)
 
 
 def _episode(world: Any) -> dict[str, Any]:
@@ -145,6 +215,9 @@ def build_report(run: RunResult) -> dict[str, Any]:
     success = bool(succeeded and delivered)
     if succeeded and not delivered:
         failure = "tree succeeded but the person did not get the box"
+    why = far_start_explanation(run)
+    if why is not None:
+        failure = f"{failure}: {why}" if failure else why
     stages, failure_stage = stage_entries(run, success)
     hand_truth = run.evaluation.get("hand_truth")
     ran_hand = run.recorder.stages.get("hand_servo", {}).get("start") is not None
@@ -166,8 +239,8 @@ def build_report(run: RunResult) -> dict[str, Any]:
         "time_to_deliver_s": (
             None if handover.taken_at is None else round(float(handover.taken_at), 3)
         ),
-        "final_t_mm": None if final is None else round(1000 * final[0], 2),
-        "final_r_deg": None if final is None else round(math.degrees(final[1]), 3),
+        "final_truth_t_mm": None if final is None else round(1000 * final[0], 2),
+        "final_truth_r_deg": None if final is None else round(math.degrees(final[1]), 3),
         "retries": int(sum(retries.values())),
         "retries_per_recovery": retries,
         "calibration": calibration_summary(setup.model.calibration),
@@ -178,4 +251,15 @@ def build_report(run: RunResult) -> dict[str, Any]:
         "episode": _episode(setup.world),
         "evaluation": _evaluation(run, delivered, box_z),
         "ticks": outcome.ticks if outcome is not None else None,
+        "interrupted": bool(outcome is not None and outcome.interrupted),
+        "interrupted_by": (outcome.interrupted or None) if outcome is not None else None,
+        "stage_reached": _stage_reached(stages),
+        "config": run.config,
+        "code": code_version(),
     }
+
+
+def _stage_reached(stages: list[dict[str, Any]]) -> str | None:
+    """The last stage that started (None if none did)."""
+    ran = [s["name"] for s in stages if s["status"] != "NOT_RUN"]
+    return ran[-1] if ran else None

@@ -21,14 +21,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import sys
 import tempfile
+import threading
 import time
 import traceback
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
@@ -36,12 +39,10 @@ from py_trees.common import Status
 from core.errors import ConfigError
 from pepper_task.config import Config, load_config
 from pepper_task.mission import MissionSetup, build_setup
+from pepper_task.outputs import prepare_out_dir
 from pepper_task.recorder import GraspWatch, Recorder
 from pepper_task.report import RunResult, build_report
 from trees.stages import METHODS
-
-if TYPE_CHECKING:
-    pass
 
 HELP = "run the whole fetch-and-deliver mission headless and write a report"
 PERCEPTION_MODES = ("real", "truth")
@@ -52,6 +53,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, default=None, help="TOML configuration file")
     parser.add_argument("--seed", type=int, default=None, help="episode seed (default: config)")
     parser.add_argument("--out", type=Path, default=Path("out/run"), help="output directory")
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="clear --out (an earlier pepper-task output) first; without it a non-empty "
+        "--out is refused",
+    )
     parser.add_argument(
         "--method",
         choices=METHODS,
@@ -117,6 +124,7 @@ class RunOptions:
     max_time: float | None = None  # [s] sim time; None: config.mission.max_time
     remove_box_at: float | None = None  # [s] fault injection
     viewer: bool = False
+    overwrite: bool = False  # clear a non-empty ``out`` of an earlier run (else refused)
     world_overrides: Mapping[str, Any] = field(default_factory=dict)
     on_tick: Callable[..., None] | None = None  # (root, tick, context) after each tick
 
@@ -133,6 +141,9 @@ class RunOptions:
         max_time = config.mission.max_time if self.max_time is None else float(self.max_time)
         if not (max_time > 0 and math.isfinite(max_time)):
             raise ConfigError(f"--max-time must be > 0, got {max_time}")
+        at = self.remove_box_at
+        if at is not None and not (math.isfinite(at) and at >= 0):
+            raise ConfigError(f"--remove-box-at must be a sim time >= 0 s, got {at}")
         return replace(self, max_time=max_time)
 
 
@@ -154,11 +165,27 @@ def run_mission(config: Config, seed: int, **options: Any) -> dict[str, Any]:
     if opts.out is None:
         with tempfile.TemporaryDirectory(prefix="pepper-run-") as scratch:
             return _run(config, seed, opts, Path(scratch), write=False)
+    prepare_out_dir(opts.out, opts.overwrite)
+    with _sigterm_as_interrupt():
+        return _run(config, seed, opts, opts.out, write=True)
+
+
+@contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM raises ``KeyboardInterrupt("SIGTERM")`` (as SIGINT does) while the run lasts,
+    so that both stop the robot and leave a report (main thread only: signals go there)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def _raise(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt("SIGTERM")
+
+    previous = signal.signal(signal.SIGTERM, _raise)
     try:
-        opts.out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ConfigError(f"cannot create output directory {opts.out}: {exc.strerror}") from None
-    return _run(config, seed, opts, opts.out, write=True)
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 class _FaultsAndEvaluation:
@@ -184,6 +211,11 @@ class _FaultsAndEvaluation:
         if at is not None and setup.robot.time >= at and "box_removed_at" not in evaluation:
             setup.world.set_box_pose(np.array([5.0, -5.0, 0.05]), 0.0)
             evaluation["box_removed_at"] = setup.robot.time
+        if (
+            "search_wMc" not in evaluation
+            and self.recorder.stages.get("init_tracker", {}).get("status") == "RUNNING"
+        ):  # the camera as the box search starts (explains a far start)
+            evaluation["search_wMc"] = setup.truth.wMc.copy()
         hand = self.recorder.stages.get("hand_servo", {})
         if hand.get("status") == "RUNNING" or "hand_truth" not in evaluation:
             truth = setup.truth
@@ -231,7 +263,7 @@ def _tick_until_done(
     if outcome.succeeded:
         return outcome, None
     failure = outcome.reason or "mission failed"
-    if outcome.status == Status.RUNNING:
+    if outcome.status == Status.RUNNING and not outcome.interrupted:
         why = f" ({outcome.reason})" if outcome.reason else ""
         failure = f"max time {opts.max_time:g} s reached{why}"
     return outcome, failure
@@ -241,9 +273,10 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
     wall0 = time.perf_counter()
     setup = build_setup(config, seed, opts.method, opts.perception, opts.world_overrides)
     if write:
-        from pepper_task.tree_cmd import write_tree_files
+        from pepper_task.tree_cmd import GRAPHVIZ_MISSING, write_tree_files
 
-        write_tree_files(setup.root, out)
+        if "svg" not in write_tree_files(setup.root, out):
+            print(f"pepper-task run: {GRAPHVIZ_MISSING}", file=sys.stderr)
     recorder = Recorder(out, setup.robot, setup.mission, opts.quiet, opts.gif and write)
     grasp_watch = GraspWatch()
 
@@ -270,6 +303,7 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
         hook.evaluation,
     )  # fmt: skip
     result.wall_time_s = time.perf_counter() - wall0
+    result.config = config.to_dict()
     report = build_report(result)
     setup.world.close()
     report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
@@ -314,23 +348,46 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         max_time=args.max_time,
         remove_box_at=args.remove_box_at,
         viewer=args.viewer,
+        overwrite=args.overwrite,
     )
+
+
+#: exit code of a run stopped by a signal (128 + its number, as shells report it)
+INTERRUPT_EXIT = {"SIGINT": 130, "SIGTERM": 143}
+
+
+def summary_lines(report: dict[str, Any]) -> list[str]:
+    """The summary ``main`` prints: the outcome, then one line per stage that ran."""
+    verdict = "SUCCESS" if report["success"] else "FAILURE"
+    lines = [
+        f"pepper-task run: {verdict} in {report['sim_time_s']:.1f} s sim, "
+        f"{report['wall_time_s']:.1f} s wall"
+        + ("" if report["success"] else f": {report['failure_reason']}")
+    ]
+    for s in report["stages"]:
+        if s["sim_time_s"] is None:
+            lines.append(f"  {s['name']:<15} {s['status']}")
+            continue
+        extra = ""
+        if s.get("final_estimate_t_mm") is not None:
+            extra = (
+                f"  final |t| {s['final_estimate_t_mm']:.1f} mm, "
+                f"theta {s['final_estimate_r_deg']:.2f} deg (vision estimate)"
+            )
+        if s.get("final_truth_t_mm") is not None:
+            extra += f"; truth {s['final_truth_t_mm']:.1f} mm, {s['final_truth_r_deg']:.2f} deg"
+        lines.append(
+            f"  {s['name']:<15} {s['status']:<8} {s['sim_time_s']:.2f} s  "
+            f"retries {s['retries']}{extra}"
+        )
+    return lines
 
 
 def main(args: argparse.Namespace) -> int:
-    """Run, print a summary, exit 0 delivered / 1 failed."""
+    """Run, print a summary, exit 0 delivered / 1 failed / 130, 143 interrupted."""
     report = run(args)
-    print(
-        f"pepper-task run: {'SUCCESS' if report['success'] else 'FAILURE'} in "
-        f"{report['sim_time_s']:.1f} s sim, {report['wall_time_s']:.1f} s wall"
-        + ("" if report["success"] else f": {report['failure_reason']}")
-    )
-    for s in report["stages"]:
-        extra = ""
-        if s.get("final_t_mm") is not None:
-            extra = f"  final |t| {s['final_t_mm']:.1f} mm, theta {s['final_r_deg']:.2f} deg"
-        print(
-            f"  {s['name']:<15} {s['status']:<8} {s['sim_time_s']} s  retries {s['retries']}{extra}"
-        )
+    print("\n".join(summary_lines(report)))
     print(f"  report: {args.out / 'report.json'}")
+    if report.get("interrupted"):
+        return INTERRUPT_EXIT.get(report["interrupted_by"], 130)
     return 0 if report["success"] else 1

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import math
 import time
 from pathlib import Path
 
 import numpy as np
 
 from core.errors import ConfigError
+from pepper_task.outputs import prepare_out_dir
 
 HELP = "render the bottom-camera, depth and third-person views to PNG; print physics speed"
 
@@ -17,6 +19,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out/sim-check"), help="output directory")
     parser.add_argument("--seed", type=int, default=0, help="world seed")
     parser.add_argument("--seconds", type=float, default=2.0, help="simulated seconds to time")
+    parser.add_argument("--overwrite", action="store_true", help="clear a non-empty --out first")
+
+
+def validate(args: argparse.Namespace) -> None:
+    """ConfigError (one line) on a bad option, before anything is built or written."""
+    if args.seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+        raise ConfigError(f"--seconds must be in (0, 3600] s, got {args.seconds}")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -28,10 +39,8 @@ def main(args: argparse.Namespace) -> int:
     from sim.robot import SimRobot
     from sim.world import World, WorldConfig
 
-    if args.seconds <= 0:
-        raise ConfigError("--seconds must be > 0")
-    out: Path = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    validate(args)
+    out: Path = prepare_out_dir(args.out, args.overwrite)
     world = World(WorldConfig(seed=args.seed, initial_joints={"HeadPitch": 0.35}))
     robot = SimRobot(world)
     rng = np.random.default_rng(args.seed)

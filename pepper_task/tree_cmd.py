@@ -12,12 +12,14 @@ from __future__ import annotations
 import argparse
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import py_trees
 
+from core.errors import ConfigError
 from pepper_task.config import load_config
-from pepper_task.errors import AppError
+from pepper_task.outputs import prepare_out_dir
 from trees.stages import METHODS
 
 HELP = (
@@ -39,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--method", choices=METHODS, default="pbvs6", help="hand stage method (as for run)"
     )
+    parser.add_argument("--overwrite", action="store_true", help="clear a non-empty --out first")
 
 
 def write_tree_files(root: py_trees.behaviour.Behaviour, out: Path) -> dict[str, Path]:
@@ -64,16 +67,19 @@ GRAPHVIZ_MISSING = (
 
 
 def write_tree(
-    out: Path, config_path: Path | None = None, seed: int | None = None, method: str = "pbvs6"
+    out: Path,
+    config_path: Path | None = None,
+    seed: int | None = None,
+    method: str = "pbvs6",
+    overwrite: bool = False,
 ) -> dict[str, Path]:
     """Build the run's tree for ``config_path``/``seed``/``method`` and write its files."""
     from pepper_task.mission import build_setup
 
     config = load_config(config_path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise AppError(f"cannot create output directory {out}: {exc.strerror}") from None
+    if seed is not None and seed < 0:
+        raise ConfigError(f"--seed must be >= 0, got {seed}")
+    prepare_out_dir(out, overwrite)
     setup = build_setup(config, config.mission.seed if seed is None else seed, method)
     try:
         return write_tree_files(setup.root, out)
@@ -83,9 +89,9 @@ def write_tree(
 
 def main(args: argparse.Namespace) -> int:
     """Write the files and list them; one line if svg/png could not be made."""
-    written = write_tree(args.out, args.config, args.seed, args.method)
+    written = write_tree(args.out, args.config, args.seed, args.method, args.overwrite)
     for path in written.values():
         print(f"wrote {path}")
     if "svg" not in written:
-        print(GRAPHVIZ_MISSING)
+        print(f"pepper-task tree: {GRAPHVIZ_MISSING}", file=sys.stderr)
     return 0

@@ -63,7 +63,10 @@ def annotate(
 
 
 def write_gif(path: Path, frames: list[np.ndarray], fps: float = 8.0) -> None:
-    """Write the frames as a looping GIF."""
+    """Write the frames as a looping GIF, ``1 / fps`` s per frame (imageio's GIF writer takes
+    the frame duration in milliseconds)."""
     import imageio.v2 as imageio
 
-    imageio.mimsave(path, frames, duration=1.0 / fps, loop=0)
+    if not fps > 0:
+        raise ValueError(f"fps must be > 0, got {fps}")
+    imageio.mimsave(path, frames, duration=1000.0 / fps, loop=0)

@@ -126,7 +126,7 @@ class HandObservation:
         return self.status == TRACKING
 
 
-def _check_image(image: object, intrinsics: CameraIntrinsics) -> tuple[np.ndarray | None, str]:
+def check_image(image: object, intrinsics: CameraIntrinsics) -> tuple[np.ndarray | None, str]:
     """(grey image, "") or (None, reason) for anything that is not a usable camera image."""
     if image is None:
         return None, "no image"
@@ -215,7 +215,7 @@ class HandTracker:
         if cam != self.intrinsics:
             self._set_camera(cam)
             self.reset()
-        grey, why = _check_image(image, cam)
+        grey, why = check_image(image, cam)
         if grey is None:
             self.reset()
             return self._lost(why, stamp, {})

@@ -64,8 +64,13 @@ class AdaptiveGain:
         self.c = self.config.gain_at_infinity  # [1/s]
 
     def value(self, x: float) -> float:
-        """``lambda(x)`` [1/s] for a scalar ``x``."""
-        return float(self.a * math.exp(-self.b * float(x)) + self.c)
+        """``lambda(x)`` [1/s] for a scalar ``x``; overflows to ``-inf`` / ``+inf`` as ViSP's
+        double arithmetic does (``exp`` of a large argument is ``inf`` in IEEE 754)."""
+        try:
+            grown = math.exp(-self.b * float(x))
+        except OverflowError:  # Python's math raises where C returns HUGE_VAL
+            grown = math.inf
+        return float(self.a * grown + self.c)
 
     def __call__(self, x: float | np.ndarray) -> float:
         """``lambda(x)``, or ``lambda(||x||_inf)`` for a vector."""

@@ -33,6 +33,7 @@ import numpy as np
 from core.camera import CameraIntrinsics
 from core.errors import ConfigError
 from sim.errors import SimError
+from sim.hand_plate import HAND_MARKERS, apply_hand_markers
 from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -111,6 +112,7 @@ class WorldConfig:
     depth_camera: CameraConfig = CameraConfig(fps=10.0, latency=0.1)
     depth_range: tuple[float, float] = (0.4, 6.0)  # [m] valid depth; 0 outside
     box_texture: Path | None = None  # cube texture PNG (default: sim/assets/box_texture.png)
+    hand_markers: str = "roundels"  # the hand plate's markers: sim.hand_plate.HAND_MARKERS
 
     def __post_init__(self) -> None:
         if not (self.physics_dt > 0 and self.control_dt >= self.physics_dt):
@@ -143,6 +145,10 @@ class WorldConfig:
         if self.robot_placement not in ROBOT_PLACEMENTS:
             raise ConfigError(
                 f"robot_placement must be one of {ROBOT_PLACEMENTS}, got {self.robot_placement!r}"
+            )
+        if self.hand_markers not in HAND_MARKERS:
+            raise ConfigError(
+                f"hand_markers must be one of {HAND_MARKERS}, got {self.hand_markers!r}"
             )
         if self.robot_distance_range[0] <= 0:
             raise ConfigError(f"robot_distance_range must be > 0, got {self.robot_distance_range}")
@@ -208,6 +214,7 @@ class World:
             tex.width = 0
             tex.height = 0
             tex.mark = mujoco.mjtMark.mjMARK_NONE
+        apply_hand_markers(spec, self.config.hand_markers)
         if spec_hook is not None:
             spec_hook(spec)
         try:

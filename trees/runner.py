@@ -26,6 +26,7 @@ class MissionOutcome:
     retries: dict[str, int] = field(default_factory=dict)  # per recovery label
     timeouts: dict[str, int] = field(default_factory=dict)  # per stage label
     events: tuple[RetryEvent, ...] = ()
+    interrupted: str = ""  # the signal ("SIGINT", "SIGTERM") that stopped the run, else ""
 
     @property
     def succeeded(self) -> bool:
@@ -56,11 +57,14 @@ def run_tree(
 
     One tick, then ``robot.advance()`` as many control periods as a tick lasts. If the tree
     is still RUNNING at ``max_time`` it is stopped (every leaf's ``terminate()`` leaves the
-    robot safe). The robot is stopped at the end whatever happened.
+    robot safe). The robot is stopped at the end whatever happened. A ``KeyboardInterrupt``
+    (SIGINT, or SIGTERM turned into one by the application; its text names the signal) stops
+    the tree the same way and is returned as ``interrupted``, status RUNNING.
     """
     n = advances_per_tick(robot, tick_rate_hz)
     start = robot.time
     ticks = 0
+    interrupted = ""
     try:
         while True:
             root.tick_once()
@@ -74,12 +78,17 @@ def run_tree(
                 break
             for _ in range(n):
                 robot.advance()
+    except KeyboardInterrupt as exc:
+        interrupted = str(exc) or "SIGINT"
+        root.stop(Status.INVALID)
     finally:
         robot.stop()
     status = root.status if root.status != Status.INVALID else Status.RUNNING
     reason = failure_reason(root) if status == Status.FAILURE else ""
     if status == Status.RUNNING:
         reason = f"mission not finished after {max_time:.1f} s"
+    if interrupted:
+        reason = f"interrupted by {interrupted} at {robot.time:.1f} s"
     return MissionOutcome(
         status=status,
         time=robot.time,
@@ -88,4 +97,5 @@ def run_tree(
         retries=retries_per_stage(root),
         timeouts=timeouts_per_stage(root),
         events=tuple(retry_events(root)),
+        interrupted=interrupted,
     )

@@ -273,10 +273,14 @@ def stage(label: str) -> Stage:
 
 
 def build_stage(label: str, ctx: StageContext) -> SimTimeout:
-    """One stage alone: its body under its :class:`SimTimeout` (``timeouts.<label>``)."""
+    """One stage alone: its body under its :class:`SimTimeout` (``timeouts.<label>``).
+
+    The budget carries over re-entries (``carry_over``): a stage retried by an enclosing
+    recovery (stages 4 and 5 under ``GraspRecovery``) has ``timeouts.<label>`` in all, its
+    retries included, as ``[tree.timeouts]`` documents."""
     s = stage(label)
     budget = float(getattr(ctx.config.timeouts, label))
-    return SimTimeout(s.node, s.body(ctx), budget, ctx.clock, label)
+    return SimTimeout(s.node, s.body(ctx), budget, ctx.clock, label, carry_over=True)
 
 
 __all__ = [

@@ -460,7 +460,8 @@ def main(args: argparse.Namespace) -> int:
     for k, v in rows:
         print(f"{k:<{w}}  {v}")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(res, indent=2))
+        from pepper_task.outputs import write_result
+
+        write_result(args.out, json.dumps(res, indent=2))
         print(f"wrote {args.out}")
     return 0

@@ -1,4 +1,9 @@
-"""``pepper-task bench hand-tracker``: speed and accuracy of the roundel hand tracker.
+"""``pepper-task bench hand-tracker``: speed and accuracy of the hand trackers.
+
+``--markers roundels`` (default) measures the roundel tracker; ``qr`` the QR-code tracker on
+the QR plate (:mod:`perception.qr_hand_tracker`, ``WorldConfig.hand_markers``); ``all`` the
+roundels, the QR code and an ArUco marker on the same seeded poses and lights, side by side
+(thesis section 4.1, figures 4.6, 4.7).
 
 Frames are rendered from the MuJoCo world (``sim.world.World``, Pepper's bottom camera,
 320x240, the scene's lights at two levels) in short sequences, as the hand servo would see
@@ -45,7 +50,8 @@ from core.frames import exp_rot, inv, make_pose, pose_error
 from perception.roundel_pose import HandMarkerLayout
 from perception.synthetic import in_view
 
-HELP = "measure the roundel hand tracker: detection rate, time per frame, pose error"
+HELP = "measure the hand trackers (roundels, QR, ArUco): detection rate, time per frame, pose error"
+MARKERS = ("roundels", "qr", "aruco")  # sim.hand_plate.HAND_MARKERS; "--markers all": each
 
 DISTANCE_RANGE = (0.25, 0.6)  # [m] working range of the hand tracker (issue #4)
 MAX_TILT_DEG = 60.0  # plate normal within this angle of the direction to the camera
@@ -71,6 +77,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="write the results as JSON here")
     parser.add_argument(
         "--sequence", type=int, default=20, help="frames per tracked sequence (default 20)"
+    )
+    parser.add_argument(
+        "--markers",
+        choices=(*MARKERS[:2], "all"),
+        default="roundels",
+        help="the hand plate's markers: roundels (default), qr, or all (roundels, QR, ArUco "
+        "on the same poses)",
     )
     parser.add_argument(
         "--synthetic-frames",
@@ -158,7 +171,9 @@ class MujocoHandScene:
     Needs :func:`pepper_task.gl.configure_headless_gl` (called here before mujoco is imported).
     """
 
-    def __init__(self, layout: HandMarkerLayout | None = None) -> None:
+    def __init__(
+        self, layout: HandMarkerLayout | None = None, hand_markers: str = "roundels"
+    ) -> None:
         from pepper_task.gl import configure_headless_gl
 
         configure_headless_gl()
@@ -169,7 +184,8 @@ class MujocoHandScene:
         from sim.world import INTRINSICS, World, WorldConfig
 
         self._mj = mujoco
-        self.world = World(WorldConfig(randomize=False, person="absent"), spec_hook=_add_replica)
+        config = WorldConfig(randomize=False, person="absent", hand_markers=hand_markers)
+        self.world = World(config, spec_hook=_add_replica)
         self.robot = SimRobot(self.world)
         self.truth = GroundTruth(self.world)
         self.intrinsics: CameraIntrinsics = INTRINSICS["CameraBottom"]
@@ -399,11 +415,13 @@ def synthetic_frames(
 # ----------------------------------------------------------------------------------------------
 
 
-def measure(frames: Iterator[BenchFrame], intrinsics: CameraIntrinsics) -> dict[str, Any]:
+def measure(
+    frames: Iterator[BenchFrame], intrinsics: CameraIntrinsics, markers: str = "roundels"
+) -> dict[str, Any]:
     """Run a fresh tracker per sequence over ``frames``; return the statistics."""
-    from perception.hand_tracker import HandTracker
+    from pepper_task.mission import hand_tracker
 
-    tracker = HandTracker(intrinsics)
+    tracker = hand_tracker(markers, intrinsics)
     cold_ms: list[float] = []
     track_ms: list[float] = []
     t_err: list[float] = []
@@ -476,22 +494,47 @@ def measure(frames: Iterator[BenchFrame], intrinsics: CameraIntrinsics) -> dict[
     }
 
 
-def run(frames: int, seed: int, sequence: int = 20, synthetic_frames_n: int = 0) -> dict:
-    """Run the benchmark and return the results (the JSON document)."""
+def measure_markers(frames: int, seed: int, sequence: int, markers: str) -> dict[str, Any]:
+    """The MuJoCo measurement of one plate's ``markers``: the frames of ``seed`` (the same
+    poses and lights for every kind of marker: eligibility is judged on the roundel layout)."""
+    scene = MujocoHandScene(hand_markers=markers)
+    try:
+        rng = np.random.default_rng(seed)
+        res = measure(scene.frames(rng, frames, sequence), scene.intrinsics, markers)
+        res["image_size"] = [scene.intrinsics.width, scene.intrinsics.height]
+        return res
+    finally:
+        scene.close()
+
+
+def run(
+    frames: int,
+    seed: int,
+    sequence: int = 20,
+    synthetic_frames_n: int = 0,
+    markers: tuple[str, ...] = ("roundels",),
+) -> dict:
+    """Run the benchmark and return the results (the JSON document).
+
+    The first of ``markers`` fills the document's top level (as before the QR plate); with
+    more than one, ``by_markers`` holds each one's statistics and ``ratios`` the others'
+    against the first.
+    """
     import cv2
 
     if frames < 1 or sequence < 2 or synthetic_frames_n < 0:
         raise ConfigError("--frames must be >= 1, --sequence >= 2, --synthetic-frames >= 0")
+    if not markers or any(m not in MARKERS for m in markers):
+        raise ConfigError(f"--markers must name some of {MARKERS}, got {markers}")
     cv2.setNumThreads(1)
-    scene = MujocoHandScene()
-    try:
-        rng = np.random.default_rng(seed)
-        res: dict[str, Any] = {"source": "mujoco", "seed": seed, "opencv_threads": 1}
-        res.update(measure(scene.frames(rng, frames, sequence), scene.intrinsics))
-        res["image_size"] = [scene.intrinsics.width, scene.intrinsics.height]
-        res["light_levels"] = list(LIGHT_LEVELS)
-    finally:
-        scene.close()
+    by = {m: measure_markers(frames, seed, sequence, m) for m in markers}
+    res: dict[str, Any] = {"source": "mujoco", "seed": seed, "opencv_threads": 1}
+    res.update(by[markers[0]])
+    res["light_levels"] = list(LIGHT_LEVELS)
+    res["hand_markers"] = markers[0]
+    if len(markers) > 1:
+        res["by_markers"] = by
+        res["ratios"] = {m: _ratios(by[markers[0]], by[m]) for m in markers[1:]}
     if synthetic_frames_n:
         cam = CameraIntrinsics()
         srng = np.random.default_rng([seed, 1])
@@ -514,6 +557,29 @@ _ROWS = (
 )
 
 
+def _ratios(ref: dict[str, Any], other: dict[str, Any]) -> dict[str, float]:
+    """``other``'s time per frame over ``ref``'s, and ``ref``'s detection rate over ``other``'s."""
+
+    def div(a: float, b: float) -> float:
+        return a / b if b else float("nan")
+
+    return {
+        "tracking_median_ms": div(other["tracking_median_ms"], ref["tracking_median_ms"]),
+        "cold_median_ms": div(other["cold_median_ms"], ref["cold_median_ms"]),
+        "ref_detection_over_this": div(ref["detection_rate"], other["detection_rate"]),
+    }
+
+
+def _print_side_by_side(by: dict[str, dict[str, Any]]) -> None:
+    print(f"  {'':<26} " + " ".join(f"{m:>10}" for m in by) + "  unit")
+    for name, key, scale, unit in _ROWS:
+        print(
+            f"  {name:<26} "
+            + " ".join(f"{scale * r[key]:>10.3f}" for r in by.values())
+            + f"  {unit}"
+        )
+
+
 def _print_table(res: dict[str, Any], title: str) -> None:
     print(
         f"{title}: {res['frames']} frames ({res['eligible_frames']} eligible, "
@@ -530,13 +596,20 @@ def _print_table(res: dict[str, Any], title: str) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    res = run(args.frames, args.seed, args.sequence, args.synthetic_frames)
+    markers = MARKERS if args.markers == "all" else (args.markers,)
+    res = run(args.frames, args.seed, args.sequence, args.synthetic_frames, markers)
     print(f"hand tracker, seed {res['seed']}, OpenCV on 1 thread (cv2.setNumThreads(1))")
-    _print_table(res, "mujoco")
+    if "by_markers" in res:
+        for m, r in res["by_markers"].items():
+            _print_table(r, f"mujoco, {m}")
+        _print_side_by_side(res["by_markers"])
+    else:
+        _print_table(res, "mujoco" if markers == ("roundels",) else f"mujoco, {markers[0]}")
     if "synthetic" in res:
         _print_table(res["synthetic"], "synthetic")
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(res, indent=2) + "\n")
+        from pepper_task.outputs import write_result
+
+        write_result(args.out, json.dumps(res, indent=2) + "\n")
         print(f"wrote {args.out}")
     return 0

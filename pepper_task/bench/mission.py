@@ -189,8 +189,9 @@ def trial_record(
         "success": bool(report.get("success")),
         "time_to_grasp_s": report.get("time_to_grasp_s"),
         "time_to_deliver_s": report.get("time_to_deliver_s"),
-        "final_t_mm": report.get("final_t_mm"),
-        "final_r_deg": report.get("final_r_deg"),
+        # the bench's final hand error is against the simulator's truth (table 8.1)
+        "final_t_mm": report.get("final_truth_t_mm"),
+        "final_r_deg": report.get("final_truth_r_deg"),
         "retries": _total_retries(report.get("retries")),
         "failure_stage": report.get("failure_stage"),
         "failure_reason": report.get("failure_reason"),
@@ -224,6 +225,7 @@ def run_mission_trial(trial: MissionTrial) -> dict[str, Any]:
             gif=trial.gif,
             quiet=True,
             max_time=trial.max_time,
+            overwrite=True,  # the bench's own runs/ folder: a re-run replaces its trials
         )
         crashed = False
     except Exception as exc:  # recorded, the other trials go on

@@ -549,5 +549,7 @@ def main(args: argparse.Namespace) -> int:
         print(f"{key:30s} {summary[key]:.3f}")
     print(f"{'boxes_on_floor':30s} {summary['boxes_on_floor']}")
     if args.out is not None:
-        args.out.write_text(json.dumps(_jsonable(summary), indent=2, allow_nan=False))
+        from pepper_task.outputs import write_result
+
+        write_result(args.out, json.dumps(_jsonable(summary), indent=2, allow_nan=False))
     return 0

@@ -507,7 +507,8 @@ def main(args: argparse.Namespace) -> int:
         "pose_source": "TruthPoseSource (TEST MODE: simulator truth at camera exposures)",
     }
     if args.out is not None:
-        args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps(report, indent=2, default=float))
+        from pepper_task.outputs import write_result
+
+        write_result(args.out, json.dumps(report, indent=2, default=float))
         print(f"wrote {args.out}")
     return 0

@@ -427,8 +427,9 @@ def test_trial_record_from_a_report() -> None:
         "success": False,
         "time_to_grasp_s": 31.5,
         "time_to_deliver_s": None,
-        "final_t_mm": 2.5,
-        "final_r_deg": 0.75,
+        "final_truth_t_mm": 2.5,
+        "final_truth_r_deg": 0.75,
+        "final_estimate_t_mm": 9.0,  # the vision estimate: not the bench's figure
         "retries": {"hand_servo": 2, "follow": 1},
         "failure_stage": "deliver",
         "failure_reason": "person lost",
@@ -445,6 +446,7 @@ def test_trial_record_from_a_report() -> None:
     ]
     assert rec["calibration_error"] is None and not rec["crashed"]
     assert math.isclose(rec["time_to_grasp_s"], 31.5)
+    assert rec["final_t_mm"] == 2.5 and rec["final_r_deg"] == 0.75  # against the truth
 
 
 def test_failure_reasons_group_across_numbers() -> None:

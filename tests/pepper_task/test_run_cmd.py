@@ -30,7 +30,7 @@ def _check_schema(report: dict) -> None:
     # the benchmark's fields
     for key in ("grasp_success", "delivery_success"):
         assert isinstance(report[key], bool), key
-    for key in ("time_to_grasp_s", "time_to_deliver_s", "final_t_mm", "final_r_deg"):
+    for key in ("time_to_grasp_s", "time_to_deliver_s", "final_truth_t_mm", "final_truth_r_deg"):
         assert report[key] is None or isinstance(report[key], float), key
     assert isinstance(report["retries"], int)
     assert report["retries"] == sum(report["retries_per_recovery"].values())
@@ -45,7 +45,7 @@ def _check_schema(report: dict) -> None:
     for s in report["stages"]:
         assert set(s) >= {"name", "status", "sim_time_s", "retries"}
         if s["name"] in ("base_servo", "hand_servo"):
-            assert "final_t_mm" in s and "final_r_deg" in s
+            assert "final_estimate_t_mm" in s and "final_estimate_r_deg" in s
 
 
 def test_bad_config_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
@@ -100,7 +100,7 @@ def test_failed_run_writes_report_and_stops(tmp_path: Path) -> None:
     ticks = [json.loads(line) for line in (out / "ticks.jsonl").read_text().splitlines()]
     np.testing.assert_allclose(np.diff([t["t"] for t in ticks]), 0.05, atol=1e-6)
     assert report["failure_stage"] == "init_tracker"
-    assert report["grasp_success"] is False and report["final_t_mm"] is None
+    assert report["grasp_success"] is False and report["final_truth_t_mm"] is None
 
 
 def test_run_mission_without_out_writes_nothing(tmp_path: Path, monkeypatch) -> None:
@@ -129,7 +129,7 @@ def test_end_to_end_truth_mode(tmp_path: Path) -> None:
     status = {s["name"]: s["status"] for s in report["stages"]}
     assert status == dict.fromkeys(STAGES, "SUCCESS")
     hand = report["stages"][3]
-    assert hand["final_t_mm"] < 4.0 and hand["final_r_deg"] < 3.0
+    assert hand["final_estimate_t_mm"] < 4.0 and hand["final_estimate_r_deg"] < 3.0
     assert report["wall_time_s"] < 120.0
     for name in ("tree.svg", "tree.png", "camera.gif", "plot_hand_servo.png"):
         assert (out / name).is_file()
@@ -152,7 +152,7 @@ def test_end_to_end_real_perception_delivers(tmp_path: Path) -> None:
     np.testing.assert_allclose(report["evaluation"]["box_height_m"], 1.0, atol=0.01)  # held
     assert report["time_to_grasp_s"] < report["time_to_deliver_s"] <= report["sim_time_s"]
     hand = report["stages"][3]
-    assert hand["final_t_mm"] < 4.0 + 1e-6 and hand["final_r_deg"] < 3.0 + 1e-6
+    assert hand["final_estimate_t_mm"] < 4.0 + 1e-6 and hand["final_estimate_r_deg"] < 3.0 + 1e-6
     assert report["robot_stopped"] is True
     # the retract confirmed by vision (CameraTop box tracker) that the box stayed behind
     release = report["release_check"]

@@ -88,7 +88,7 @@ def test_occlusion_mid_base_servo_stops_reacquires_and_resumes(tmp_path: Path) -
     # turns in place: no forward motion)
     assert _status_seen(ticks, "ServoBase", "RUNNING")[-1] > saved["back"]
     assert report["stages"][1]["status"] == "SUCCESS"
-    assert report["stages"][1]["final_t_mm"] < 10.0 + 1e-6
+    assert report["stages"][1]["final_estimate_t_mm"] < 10.0 + 1e-6
     assert report["robot_stopped"] is True
 
 

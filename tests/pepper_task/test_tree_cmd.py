@@ -13,9 +13,9 @@ from pepper_task import cli, tree_cmd
 def test_tree_command_writes_dot_and_text(tmp_path: Path, capsys, monkeypatch) -> None:
     monkeypatch.setattr(shutil, "which", lambda name: None)  # as if graphviz were missing
     assert cli.main(["tree", "--out", str(tmp_path)]) == 0
-    out = capsys.readouterr().out
-    assert "svg/png not written: graphviz's 'dot' is not installed" in out
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["tree.dot", "tree.txt"]
+    err = capsys.readouterr().err  # the one-line note goes to stderr, as run's does
+    assert "svg/png not written: graphviz's 'dot' is not installed" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".pepper-task", "tree.dot", "tree.txt"]
     text = (tmp_path / "tree.txt").read_text()
     assert text.splitlines()[0] == "{-} Mission"
     for name in ("1 InitTracker", "2 BaseServo", "3 RaiseArm", "4 HandServo", "6 Deliver"):

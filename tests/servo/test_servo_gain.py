@@ -80,3 +80,14 @@ def test_continuity_term_cancels_initial_command_and_decays_with_mu() -> None:
         continuity_term(lam, e1, 0.5, 4.0), lam * e1 * math.exp(-2.0), rtol=1e-14
     )
     np.testing.assert_allclose(continuity_term(lam, e1, -1.0, 4.0), lam * e1)  # clamps t
+
+
+def test_visp_semantics_overflow_to_minus_infinity_like_visp() -> None:
+    """lambda_0 < lambda_inf in ViSP semantics: ``a exp(|b| x)`` overflows at a large error;
+    ViSP's double arithmetic gives -inf there, and so does :meth:`AdaptiveGain.value`
+    (it raised OverflowError, issue 16)."""
+    g = AdaptiveGain(AdaptiveGainConfig(0.02, 0.07, 3.0, semantics="visp"))  # b = -60
+    assert g.value(1e3) == -math.inf and g(np.array([0.0, -1e3])) == -math.inf
+    with np.errstate(over="ignore"):
+        assert visp_adaptive_gain(1e3, 0.02, 0.07, 3.0) == -math.inf
+    np.testing.assert_allclose(g.value(0.001), visp_adaptive_gain(0.001, 0.02, 0.07, 3.0), rtol=0)

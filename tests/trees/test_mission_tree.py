@@ -273,10 +273,27 @@ def test_stage_timeout_on_sim_time() -> None:
     out = record.outcome
     assert out.status == F
     assert out.timeouts["hand_servo"] == 2 and out.retries["grasp"] == 1
-    assert "4 HandServo: timed out after 2.00 s" in out.reason
+    assert "4 HandServo: timed out after 2.00 s over 2 attempts" in out.reason
     phases = record.phases()
     assert phases[3] == (("ServoHand",), 40)  # 2.0 s at 20 Hz, then stopped
-    assert phases[4:7] == [(("OpenHandRetry",), 20), (("BackOff",), 10), (("ServoHand",), 40)]
+    # the budget is the stage's, its retries included: the retry finds none left
+    assert phases[4:6] == [(("OpenHandRetry",), 20), (("BackOff",), 10)]
+    assert all("ServoHand" not in leaves for leaves, _ in phases[6:])
+
+
+def test_stage_budget_counts_across_grasp_retries() -> None:
+    """``[tree] hand_servo = 2`` bounds stage 4 over every grasp retry (issue 16: each retry
+    restarted the budget, 4 attempts took 4 x 2 s)."""
+    fakes = make_fakes()
+    fakes.hand_servo = FakeServo(converge_after=None, joints=fakes.hand_servo.joint_names)
+    cfg = TreeConfig(timeouts=StageTimeouts(hand_servo=2.0), retries=StageRetries(grasp=3))
+    record = run_mission(fakes, cfg)
+    running = [
+        t for t, row in zip(record.times, record.rows) if row["4 HandServo"] == Status.RUNNING
+    ]
+    dt = 1.0 / cfg.tick_rate_hz
+    np.testing.assert_allclose(len(running) * dt, 2.0, atol=1e-9)  # 40 ticks in all
+    assert record.outcome.status == F and record.outcome.retries["grasp"] == 3
 
 
 def test_unwatched_delivery_and_tick_rate() -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import py_trees
 import pytest
 from py_trees.common import Status
@@ -154,3 +155,36 @@ def test_recovery_preempted_stops_the_running_branch() -> None:
 def test_recovery_rejects_negative_retries() -> None:
     with pytest.raises(ConfigError, match="num_retries"):
         Recovery("Rec", Scripted("W", [S]), Scripted("F", [S]), num_retries=-1, clock=Clock())
+
+
+def test_sim_timeout_carry_over_counts_every_activation() -> None:
+    """A stage's budget with ``carry_over`` spans its re-entries: 0.1 s used in the first
+    activation leave 0.1 s of a 0.2 s budget for the second; a third finds none and fails
+    without ticking its child."""
+    clock = Clock()
+    work = Scripted("Work", [R, S])  # RUNNING once, then SUCCESS
+    node = SimTimeout("Budget", work, duration=0.2, clock=clock, stage="s", carry_over=True)
+    rows = table(node, clock, 2, dt=0.05)  # t = 0, 0.05 (SUCCESS)
+    assert [r["Budget"] for r in rows] == [R, S]
+    np.testing.assert_allclose(node.spent, 0.05, atol=1e-12)
+    work.script = [R]  # the retry never finishes
+    clock.t = 1.0
+    rows = table(node, clock, 4, dt=0.05)  # t = 1.0 ... 1.15
+    # 0.15 s left: RUNNING at 1.00, 1.05, 1.10, FAILURE at 1.15 (elapsed 0.15 + 0.05 spent)
+    assert [r["Budget"] for r in rows] == [R, R, R, F]
+    assert node.feedback_message == "timed out after 0.20 s over 2 attempts"
+    updates = work.updates
+    node.tick_once()  # entered again with nothing left: fails, the child is not ticked
+    assert node.status == F and work.updates == updates
+    assert "none left" in node.feedback_message and node.expirations == 2
+    node.reset_budget()
+    node.tick_once()
+    assert node.status == R and work.updates == updates + 1
+
+
+def test_sim_timeout_without_carry_over_restarts_its_budget() -> None:
+    clock = Clock()
+    work = Scripted("Work", [R])
+    node = SimTimeout("Wait", work, duration=0.1, clock=clock)
+    for _ in range(2):  # each activation gets the full 0.1 s: R, R, F
+        assert [r["Wait"] for r in table(node, clock, 3, dt=0.06)] == [R, R, F]
