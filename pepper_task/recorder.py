@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +78,8 @@ class Recorder:
         self._last_print = -1.0
         self._last_gif = -1.0
         self.evaluate: Any = None  # () -> dict of truth figures logged per tick (evaluation)
+        # called after each tick with (root, t [s], stage, errors): the video, the recording
+        self.listeners: list[Callable[[Any, float, str, dict[str, float]], None]] = []
         self.wall0 = time.perf_counter()  # [s] wall clock at the start, for the progress line
 
     def value(self, key: str) -> Any:
@@ -99,6 +102,8 @@ class Recorder:
         if self.gif and t - self._last_gif >= 0.5:
             self._last_gif = t
             self._keep_frame(t, stage)
+        for listener in self.listeners:
+            listener(root, t, stage, errors)
 
     def _update_stages(self, snapshot: dict[str, Status], t: float) -> str:
         for s in STAGE_TABLE:
@@ -151,32 +156,31 @@ class Recorder:
         print(progress_line(root, t, wall, stage, errors), flush=True)
 
     def _keep_frame(self, t: float, stage: str) -> None:
-        frame = self.robot.camera_frame("CameraBottom")
-        if frame is None:
-            return
-        from pepper_task.video import annotate
+        from pepper_task.video import annotated_camera
 
-        # only what the trackers reported on THIS image: an older observation is not drawn
-        box, hand = (
-            obs if obs is not None and getattr(obs, "stamp", None) == frame.stamp else None
-            for obs in (self.trackers.box.last, self.trackers.hand.last)
-        )
-        self.frames.append(
-            annotate(frame.image, frame.intrinsics, box, hand, f"t={t:5.1f}s {stage}")
-        )
+        frame = self.robot.camera_frame("CameraBottom")
+        if frame is not None:
+            self.frames.append(annotated_camera(frame, self.trackers, f"t={t:5.1f}s {stage}"))
 
     def close(self) -> None:
         """Close the per-tick log."""
         self.ticks_file.close()
 
 
+def stage_error_text(stage: str, errors: dict[str, float]) -> str:
+    """The task error of ``stage`` as text ("|t|=4.2 mm theta=0.50 deg"), "" when the stage
+    has none or it is not measured (the progress line and the video's caption)."""
+    for prefix, (a, b) in PROGRESS_ERRORS.items():
+        if stage.startswith(prefix) and math.isfinite(errors[a]):
+            return f"|t|={1000 * errors[a]:.1f} mm theta={math.degrees(errors[b]):.2f} deg"
+    return ""
+
+
 def progress_line(root: Any, t: float, wall: float, stage: str, errors: dict[str, float]) -> str:
     """The live progress line: sim and wall time, stage, its task error (when it has one and
     it is measured), the retries so far, and the running leaf with its feedback (if any)."""
-    err = ""
-    for prefix, (a, b) in PROGRESS_ERRORS.items():
-        if stage.startswith(prefix) and math.isfinite(errors[a]):
-            err = f" |t|={1000 * errors[a]:.1f} mm theta={math.degrees(errors[b]):.2f} deg"
+    err = stage_error_text(stage, errors)
+    err = f" {err}" if err else ""
     retries = sum(retries_per_stage(root).values())
     tip = root.tip()
     leaf = ""

@@ -7,7 +7,9 @@ time. Live progress (stage, status, task error) goes to the terminal; into ``--o
 ``report.json`` (:mod:`pepper_task.report`), the tree (``tree.{txt,dot,svg,png}``, the files
 ``pepper-task tree`` writes), ``ticks.jsonl`` (every node's status and feedback per tick,
 :mod:`pepper_task.recorder`), plots of the task errors and velocities per stage, and
-``camera.gif`` (the bottom camera with the tracked box, markers and frames drawn). Exit 0
+``camera.gif`` (the bottom camera with the tracked box, markers and frames drawn),
+``mission.mp4`` (the third-person video, :mod:`pepper_task.video`; ``--no-video`` skips it)
+and, with ``--rerun``, ``recording.rrd`` (:mod:`pepper_task.rerun_log`). Exit 0
 when the box was delivered, 1 when the mission failed (the report is still written and the
 robot stopped), 2 on bad input (one line).
 
@@ -73,6 +75,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--max-time", type=float, default=None, help="sim-time limit [s]")
     parser.add_argument("--no-gif", action="store_true", help="do not write camera.gif")
+    parser.add_argument(
+        "--no-video", action="store_true", help="do not write mission.mp4 (third-person video)"
+    )
+    parser.add_argument(
+        "--rerun",
+        action="store_true",
+        help="also write recording.rrd for the Rerun viewer (needs pip install -e '.[rerun]')",
+    )
     parser.add_argument("--quiet", action="store_true", help="no live progress")
     parser.add_argument("--viewer", action="store_true", help="watch in MuJoCo's viewer")
     parser.add_argument(
@@ -120,6 +130,8 @@ class RunOptions:
     out: Path | None = None  # None: nothing is written
     perception: str = "real"  # "truth": the labelled TEST MODE
     gif: bool = True
+    video: bool = True  # mission.mp4, the third-person video
+    rerun: bool = False  # recording.rrd (needs rerun-sdk)
     quiet: bool = True
     max_time: float | None = None  # [s] sim time; None: config.mission.max_time
     remove_box_at: float | None = None  # [s] fault injection
@@ -144,6 +156,11 @@ class RunOptions:
         at = self.remove_box_at
         if at is not None and not (math.isfinite(at) and at >= 0):
             raise ConfigError(f"--remove-box-at must be a sim time >= 0 s, got {at}")
+        if self.rerun:
+            from pepper_task.rerun_log import rerun_missing
+
+            if rerun_missing():
+                raise ConfigError(rerun_missing())
         return replace(self, max_time=max_time)
 
 
@@ -290,6 +307,7 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
         }
 
     recorder.evaluate = evaluate
+    finishers = _pictures(setup, opts, recorder, out) if write else []
     hook = _FaultsAndEvaluation(setup, opts, recorder)
     viewer = _open_viewer(setup, opts.viewer)
     try:
@@ -308,13 +326,41 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
     setup.world.close()
     report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     if write:
-        _write_outputs(out, report, recorder, wall0)
+        _write_outputs(out, report, recorder, wall0, finishers)
     return report
 
 
-def _write_outputs(out: Path, report: dict[str, Any], recorder: Recorder, wall0: float) -> None:
-    """``report.json`` first, so that a failing plot or GIF never loses it; then the plots and
-    the GIF, and the report again with them."""
+def _pictures(
+    setup: MissionSetup, opts: RunOptions, recorder: Recorder, out: Path
+) -> list[Callable[[], dict[str, Any]]]:
+    """The video and the Rerun recording, as the recorder's listeners; their ``finish``es."""
+    finishers = []
+    if opts.video:
+        from pepper_task.recorder import stage_error_text
+        from pepper_task.video import MissionVideo
+        from sim.video_camera import FollowCamera
+
+        video = MissionVideo(out, FollowCamera(setup.world), stage_error_text)
+        recorder.listeners.append(video)
+        finishers.append(video.finish)
+    if opts.rerun:
+        from pepper_task.rerun_log import RerunLog
+
+        log = RerunLog(out, setup)
+        recorder.listeners.append(log)
+        finishers.append(log.finish)
+    return finishers
+
+
+def _write_outputs(
+    out: Path,
+    report: dict[str, Any],
+    recorder: Recorder,
+    wall0: float,
+    finishers: list[Callable[[], dict[str, Any]]],
+) -> None:
+    """``report.json`` first, so that a failing plot, GIF, video or recording never loses it;
+    then those, and the report again with them."""
     from pepper_task.plots import write_plots
 
     (out / "report.json").write_text(json.dumps(report, indent=2))
@@ -329,6 +375,8 @@ def _write_outputs(out: Path, report: dict[str, Any], recorder: Recorder, wall0:
             write_gif(out / "camera.gif", recorder.frames)
         except Exception as exc:
             report["gif_error"] = str(exc)
+    for finish in finishers:
+        report.update(finish())
     report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     (out / "report.json").write_text(json.dumps(report, indent=2))
 
@@ -344,6 +392,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         out=args.out,
         perception=args.perception,
         gif=not args.no_gif,
+        video=not args.no_video,
+        rerun=args.rerun,
         quiet=args.quiet,
         max_time=args.max_time,
         remove_box_at=args.remove_box_at,

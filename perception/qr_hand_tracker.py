@@ -82,23 +82,121 @@ class CodeTrackerConfig:
     min_ambiguity: float = 3.0  # second IPPE hypothesis' error / the best's, to take the best
     ambiguity_deg: float = 3.0  # hypotheses this close in rotation are one pose [deg]
     distance_range: tuple[float, float] = (0.05, 3.0)  # plausible hand distance [m]
-    roi_margin: float = 0.6  # tracking window: the last corners' box grown by this share
+    roi_margin: float = 0.6  # tracking window: the predicted corners' box grown by this share
+    upscale: int = 2  # QR tracking: the window is enlarged this many times (INTER_CUBIC)
+    max_corner_jump: float = 0.35  # QR tracking: corner off its prediction, share of the side
+    min_code_match: float = 0.5  # QR tracking: correlation of the modules with the plate's code
+    max_step_deg: float = 20.0  # tracking: rotation from the previous pose at most [deg]
+    max_step_m: float = 0.06  # tracking: translation from the previous pose at most [m]
 
     def __post_init__(self) -> None:
         if self.min_side_px <= 0 or self.max_reprojection_px <= 0 or self.min_ambiguity < 1:
             raise ConfigError("invalid code tracker gate")
         if not 0.0 < self.max_tilt_deg < 90.0:
             raise ConfigError(f"max_tilt_deg must be in (0, 90), got {self.max_tilt_deg}")
+        if self.upscale < 1 or not -1.0 <= self.min_code_match < 1.0:
+            raise ConfigError("upscale must be >= 1 and min_code_match in [-1, 1)")
+
+
+def crop(
+    grey: np.ndarray, corners: np.ndarray, margin: float, upscale: int = 1
+) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """The window around ``corners`` (their box grown by ``margin`` of its size + 4 px),
+    enlarged ``upscale`` times (INTER_CUBIC), and its offset [px]; None if under 8 px."""
+    lo, hi = corners.min(axis=0), corners.max(axis=0)
+    grow = margin * (hi - lo) + 4.0  # [px]
+    h, w = grey.shape
+    x0, y0 = (int(max(0, v)) for v in np.floor(lo - grow))
+    x1, y1 = int(min(w, math.ceil(hi[0] + grow[0]))), int(min(h, math.ceil(hi[1] + grow[1])))
+    if x1 - x0 < 8 or y1 - y0 < 8:
+        return None
+    sub = np.ascontiguousarray(grey[y0:y1, x0:x1])
+    if upscale > 1:
+        sub = cv2.resize(sub, None, fx=upscale, fy=upscale, interpolation=cv2.INTER_CUBIC)
+    return sub, np.array([x0, y0], dtype=float), upscale
+
+
+def _from_window(points: np.ndarray | None, offset: np.ndarray, scale: int) -> np.ndarray | None:
+    """(4, 2) corners in the whole image from a detector's window corners, or None."""
+    if points is None:
+        return None
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+    if pts.shape[0] != 4 or not np.isfinite(pts).all():
+        return None
+    return (pts + 0.5) / scale - 0.5 + offset  # pixel centres of the enlarged window
 
 
 def detect_qr(
-    grey: np.ndarray, layout: CodeLayout, detector: cv2.QRCodeDetector
+    grey: np.ndarray, layout: CodeLayout, detector: cv2.QRCodeDetector, upscale: int = 3
 ) -> np.ndarray | None:
-    """Corners of the QR code that decodes to ``layout.qr_content``, or None."""
+    """Corners of the QR code that decodes to ``layout.qr_content``, or None (acquisition).
+
+    The whole image is decoded; failing that, a code located there (finder patterns only) is
+    decoded again in its window enlarged ``upscale`` times (the decoder needs ~2 px modules).
+    """
     text, points, _ = detector.detectAndDecode(grey)
-    if points is None or text != layout.qr_content:
+    if points is not None and text == layout.qr_content:
+        return np.asarray(points, dtype=np.float64).reshape(4, 2)
+    found, points = detector.detect(grey)
+    where = _from_window(points if found else None, np.zeros(2), 1)
+    win = None if where is None else crop(grey, where, 0.3, upscale)
+    if win is None:
         return None
-    return np.asarray(points, dtype=np.float64).reshape(4, 2)
+    text, points, _ = detector.detectAndDecode(win[0])
+    return _from_window(points, win[1], win[2]) if text == layout.qr_content else None
+
+
+def module_samples(grey: np.ndarray, corners: np.ndarray, n: int = 21) -> np.ndarray:
+    """(n, n) grey levels at the module centres of the code with (4, 2) ``corners`` [px]."""
+    src = np.array([[0, 0], [n, 0], [n, n], [0, n]], dtype=np.float32)
+    H = cv2.getPerspectiveTransform(src, corners.astype(np.float32))
+    g = np.arange(n, dtype=np.float32) + 0.5
+    grid = np.stack(np.meshgrid(g, g), axis=-1).reshape(-1, 1, 2)
+    xy = cv2.perspectiveTransform(grid, H).reshape(n, n, 2)
+    return cv2.remap(grey.astype(np.float32), xy[..., 0], xy[..., 1], cv2.INTER_LINEAR)
+
+
+def code_match(samples: np.ndarray, reference: np.ndarray) -> float:
+    """Normalised correlation of two (n, n) module samplings, the three 8 x 8 finder corners
+    left out (every QR code has them): ~0.9 for the same code, < 0.25 for another text."""
+    n = samples.shape[0]
+    keep = np.ones((n, n), dtype=bool)
+    keep[:8, :8] = keep[:8, -8:] = keep[-8:, :8] = False
+    a = samples[keep] - samples[keep].mean()
+    b = reference[keep] - reference[keep].mean()
+    return float(a @ b / math.sqrt(float(a @ a) * float(b @ b) + 1e-9))
+
+
+def track_qr(
+    grey: np.ndarray,
+    predicted: np.ndarray,
+    reference: np.ndarray,
+    config: CodeTrackerConfig,
+    detectors: tuple[cv2.GraphicalCodeDetector, ...],
+) -> np.ndarray | None:
+    """Corners of the QR code near its ``predicted`` (4, 2) corners without decoding, or None.
+
+    The window around the prediction, enlarged ``config.upscale`` times, goes to each of
+    ``detectors``' ``detect`` (finder patterns) in turn; corners are accepted when each lies
+    within ``max_corner_jump`` of the code's side of its prediction (same order: the code did
+    not turn a quarter) and the modules match ``reference``, their sampling when the code was
+    decoded (:func:`code_match`).
+    """
+    win = crop(grey, predicted, config.roi_margin, config.upscale)
+    if win is None:
+        return None
+    side = float(np.linalg.norm(predicted - np.roll(predicted, -1, axis=0), axis=1).mean())
+    for det in detectors:
+        found, points = det.detect(win[0])
+        corners = _from_window(points if found else None, win[1], win[2])
+        if corners is None:
+            continue
+        jump = float(np.linalg.norm(corners - predicted, axis=1).max())
+        if jump > config.max_corner_jump * side + 2.0:
+            continue
+        if code_match(module_samples(grey, corners), reference) >= config.min_code_match:
+            return corners
+    return None
 
 
 def detect_aruco(
@@ -139,8 +237,10 @@ class CodeHandTracker:
         detect: Callable[[np.ndarray], np.ndarray | None],
         intrinsics: CameraIntrinsics | None = None,
         config: CodeTrackerConfig | None = None,
+        detect_near: Callable[[np.ndarray, np.ndarray], np.ndarray | None] | None = None,
     ) -> None:
         self._detect = detect
+        self._detect_near = detect_near or self._detect_in_window
         self.intrinsics = intrinsics or CameraIntrinsics()
         self.config = config or CodeTrackerConfig()
         self._object = self.config.layout.corners_h()  # (4, 3) [m]
@@ -150,6 +250,7 @@ class CodeHandTracker:
     def reset(self) -> None:
         """Forget the previous detection (the next frame searches the whole image)."""
         self._corners: np.ndarray | None = None  # (4, 2) [px] last corners
+        self._previous: np.ndarray | None = None  # (4, 2) [px] the corners before them
         self._cMh: np.ndarray | None = None
 
     @property
@@ -166,18 +267,12 @@ class CodeHandTracker:
         if grey is None:
             self.last = self._lost(reason, stamp)
             return self.last
-        corners, mode = None, "search"
-        if self._corners is not None:
-            corners, mode = self._detect_near(grey, self._corners), "track"
-        if corners is None:
-            corners, mode = self._detect(grey), "search"
-        if corners is None:
-            self.last = self._lost("code not found", stamp)
+        corners, mode, pose = self._locate(grey, cam)
+        if pose is None or pose.cMh is None:
+            reason = "code not found" if pose is None else pose.reason
+            self.last = self._lost(reason, stamp, corners)
             return self.last
-        pose = self.estimate(corners, cam)
-        if pose.cMh is None:
-            self.last = self._lost(pose.reason, stamp, corners)
-            return self.last
+        self._previous = self._corners if mode == "track" else None
         self._corners, self._cMh = corners, pose.cMh
         self.last = HandObservation(
             status=TRACKING,
@@ -193,17 +288,39 @@ class CodeHandTracker:
         )
         return self.last
 
-    def _detect_near(self, grey: np.ndarray, last: np.ndarray) -> np.ndarray | None:
-        """The code detected in a window around its last corners (offset back), or None."""
-        lo, hi = last.min(axis=0), last.max(axis=0)
-        grow = self.config.roi_margin * (hi - lo) + 4.0  # [px]
-        h, w = grey.shape
-        x0, y0 = (int(max(0, v)) for v in np.floor(lo - grow))
-        x1, y1 = int(min(w, math.ceil(hi[0] + grow[0]))), int(min(h, math.ceil(hi[1] + grow[1])))
-        if x1 - x0 < 8 or y1 - y0 < 8:
-            return None
-        found = self._detect(np.ascontiguousarray(grey[y0:y1, x0:x1]))
-        return None if found is None else found + np.array([x0, y0], dtype=float)
+    def _locate(
+        self, grey: np.ndarray, cam: CameraIntrinsics
+    ) -> tuple[np.ndarray | None, str, CodePose | None]:
+        """(corners, mode, gated pose): near the prediction while tracking ("track"; a pose
+        off the previous one by more than ``max_step_deg`` / ``max_step_m`` is refused), else
+        (or after a miss there) by the whole-image search; pose None if no corners."""
+        if self._corners is not None and self._cMh is not None:
+            corners = self._detect_near(grey, self._predicted())
+            if corners is not None:
+                pose = self.estimate(corners, cam)
+                if pose.cMh is not None and self._continuous(pose.cMh):
+                    return corners, "track", pose
+        corners = self._detect(grey)
+        return corners, "search", None if corners is None else self.estimate(corners, cam)
+
+    def _predicted(self) -> np.ndarray:
+        """(4, 2) corners expected in this frame: the last ones moved by their last step."""
+        assert self._corners is not None
+        if self._previous is None:
+            return self._corners
+        return 2.0 * self._corners - self._previous
+
+    def _continuous(self, cMh: np.ndarray) -> bool:
+        """Whether ``cMh`` is within a tracking step of the previous pose."""
+        assert self._cMh is not None
+        step = math.degrees(_rotation_angle(self._cMh[:3, :3].T @ cMh[:3, :3]))
+        move = float(np.linalg.norm(cMh[:3, 3] - self._cMh[:3, 3]))
+        return step <= self.config.max_step_deg and move <= self.config.max_step_m
+
+    def _detect_in_window(self, grey: np.ndarray, predicted: np.ndarray) -> np.ndarray | None:
+        """The code detected in a window around its predicted corners, or None."""
+        win = crop(grey, predicted, self.config.roi_margin)
+        return None if win is None else _from_window(self._detect(win[0]), win[1], win[2])
 
     def estimate(self, corners: np.ndarray, cam: CameraIntrinsics) -> CodePose:
         """Gated pose of the code from its (4, 2) image corners [px]."""
@@ -276,14 +393,36 @@ class CodeHandTracker:
 
 
 class QrHandTracker(CodeHandTracker):
-    """:class:`CodeHandTracker` on ``cv2.QRCodeDetector`` (the thesis's QR alternative)."""
+    """:class:`CodeHandTracker` on OpenCV's QR detectors (the thesis's QR alternative).
+
+    Acquired by decoding (:func:`detect_qr`), the code is then tracked without decoding
+    (:func:`track_qr`: ``cv2.QRCodeDetectorAruco`` then ``cv2.QRCodeDetector`` finder
+    patterns in the enlarged window), its modules checked against their sampling at the
+    decode so that no other code is taken for it.
+    """
 
     def __init__(
         self, intrinsics: CameraIntrinsics | None = None, config: CodeTrackerConfig | None = None
     ) -> None:
         config = config or CodeTrackerConfig()
         detector = cv2.QRCodeDetector()
-        super().__init__(lambda g: detect_qr(g, config.layout, detector), intrinsics, config)
+        detectors = (cv2.QRCodeDetectorAruco(), detector)
+        self._reference: np.ndarray | None = None
+
+        def near(grey: np.ndarray, predicted: np.ndarray) -> np.ndarray | None:
+            if self._reference is None:
+                return None
+            return track_qr(grey, predicted, self._reference, config, detectors)
+
+        super().__init__(lambda g: detect_qr(g, config.layout, detector), intrinsics, config, near)
+
+    def _locate(
+        self, grey: np.ndarray, cam: CameraIntrinsics
+    ) -> tuple[np.ndarray | None, str, CodePose | None]:
+        corners, mode, pose = super()._locate(grey, cam)
+        if mode == "search" and corners is not None and pose is not None and pose.cMh is not None:
+            self._reference = module_samples(grey, corners)
+        return corners, mode, pose
 
 
 class ArucoHandTracker(CodeHandTracker):

@@ -34,15 +34,16 @@ CODE_MATERIAL = "marker_code"  # "marker_" prefix: the bench's replica plate cop
 _PIXELS_PER_CELL = 8  # texture resolution (the plate is ~35 px wide in a 320x240 frame)
 
 
-def code_cells(kind: str) -> np.ndarray:
-    """(n, n) uint8 cells of the printed code, 0 black / 255 white, without quiet zone."""
+def code_cells(kind: str, content: str = QR_CONTENT) -> np.ndarray:
+    """(n, n) uint8 cells of the printed code, 0 black / 255 white, without quiet zone
+    (``content``: what a QR code encodes; tests print other texts)."""
     import cv2
 
     if kind == "qr":
         params = cv2.QRCodeEncoder.Params()
         params.version = 1
         params.correction_level = cv2.QRCODE_ENCODER_CORRECT_LEVEL_H
-        img = cv2.QRCodeEncoder.create(params).encode(QR_CONTENT)  # 21 modules + quiet zone
+        img = cv2.QRCodeEncoder.create(params).encode(content)  # 21 modules + quiet zone
         dark = np.argwhere(img < 128)
         (r0, c0), (r1, c1) = dark.min(axis=0), dark.max(axis=0)
         cells = img[r0 : r1 + 1, c0 : c1 + 1]

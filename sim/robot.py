@@ -229,6 +229,11 @@ class SimRobot:
             self._cmd[name] = 0.0
         self._base_cmd = np.zeros(3)
 
+    def commands(self) -> tuple[dict[str, float], np.ndarray]:
+        """The velocity commands in force: joints [rad/s] by name, base twist (3,) (vx, vy
+        [m/s], wz [rad/s]) in the base frame, after clipping (a copy; for logging)."""
+        return dict(self._cmd), self._base_cmd.copy()
+
     def is_stopped(self) -> bool:
         """True when no joint or base velocity is being commanded."""
         return not any(self._cmd.values()) and not np.any(self._base_cmd)

@@ -227,6 +227,7 @@ class World:
         self.substeps = round(self.config.control_dt / self.config.physics_dt)
         self._pre_step: list[Callable[[World], None]] = []
         self._render_data = mujoco.MjData(self.model)
+        self._view_data: mujoco.MjData | None = None  # render_free's copy of the state
         self._renderers: dict[tuple[int, int, bool], mujoco.Renderer] = {}
         self._light_diffuse0 = self.model.light_diffuse.copy()
         self._headlight0 = (
@@ -471,6 +472,31 @@ class World:
         r.update_scene(self.data, camera=camera, scene_option=option)
         img = r.render()
         return np.asarray(img, dtype=np.float32) if depth else np.array(img, dtype=np.uint8)
+
+    def render_free(
+        self, lookat: np.ndarray, view: tuple[float, float, float], width: int, height: int
+    ) -> np.ndarray:
+        """(height, width, 3) RGB of the current state from MuJoCo's free camera (the
+        third-person view, head shell shown) looking at ``lookat`` (3,) [m] from ``view`` =
+        (distance [m], azimuth [deg], elevation [deg]).
+
+        The physics is not touched: the state (joints, mocap poses) is copied into a private
+        ``MjData`` whose kinematics alone are computed, so a run renders or not alike.
+        """
+        if self._view_data is None:
+            self._view_data = mujoco.MjData(self.model)
+        vd, d = self._view_data, self.data
+        vd.qpos[:], vd.mocap_pos[:], vd.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
+        vd.time = d.time
+        mujoco.mj_kinematics(self.model, vd)
+        mujoco.mj_camlight(self.model, vd)
+        cam = mujoco.MjvCamera()
+        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+        cam.lookat[:] = lookat
+        cam.distance, cam.azimuth, cam.elevation = view
+        r = self._renderer(width, height, False)
+        r.update_scene(vd, camera=cam, scene_option=self._view_scene_option)
+        return np.array(r.render(), dtype=np.uint8)
 
     def close(self) -> None:
         """Free the renderers' GL contexts."""

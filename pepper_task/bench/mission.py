@@ -223,6 +223,7 @@ def run_mission_trial(trial: MissionTrial) -> dict[str, Any]:
             out=None if trial.out is None else Path(trial.out),
             perception=trial.perception,
             gif=trial.gif,
+            video=trial.gif,  # pictures only when asked for (--gif): a campaign needs none
             quiet=True,
             max_time=trial.max_time,
             overwrite=True,  # the bench's own runs/ folder: a re-run replaces its trials
@@ -496,7 +497,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--keep-runs", action="store_true", help="write each mission's own report under runs/"
     )
-    parser.add_argument("--gif", action="store_true", help="with --keep-runs: camera GIFs too")
+    parser.add_argument(
+        "--gif", action="store_true", help="with --keep-runs: camera GIFs and mission videos too"
+    )
     parser.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     parser.add_argument(
         "--report-only",

@@ -29,11 +29,11 @@ SUPER = 3  # supersampling of the rendered frame
 TRACKERS = {"qr": QrHandTracker, "aruco": ArucoHandTracker}
 
 
-def plate_texture(kind: str) -> np.ndarray:
+def plate_texture(kind: str, content: str = QR_CONTENT) -> np.ndarray:
     """(H, W) uint8 plate: white, the code centred, ``MM_PER_PX`` per pixel."""
     w, h = (round(1e3 * s / MM_PER_PX) for s in PLATE)
     side = round(1e3 * CODE_SIDE / MM_PER_PX)
-    cells = code_cells(kind)
+    cells = code_cells(kind, content)
     code = cv2.resize(cells, (side, side), interpolation=cv2.INTER_NEAREST)
     img = np.full((h, w), 245, np.uint8)
     r0, c0 = (h - side) // 2, (w - side) // 2
@@ -42,10 +42,15 @@ def plate_texture(kind: str) -> np.ndarray:
 
 
 def render(
-    kind: str, cMh: np.ndarray, rng: np.random.Generator, blur: float = 0.6, noise: float = 2.0
+    kind: str,
+    cMh: np.ndarray,
+    rng: np.random.Generator,
+    blur: float = 0.6,
+    noise: float = 2.0,
+    content: str = QR_CONTENT,
 ) -> np.ndarray:
     """(240, 320, 3) uint8 frame of the plate at ``cMh`` (texture row 0 at +y_h, as in MuJoCo)."""
-    tex = plate_texture(kind)
+    tex = plate_texture(kind, content)
     s = 1e-3 * MM_PER_PX
     A = np.array(
         [[s, 0.0, -0.5 * PLATE[0] + 0.5 * s], [0.0, -s, 0.5 * PLATE[1] - 0.5 * s], [0, 0, 1]]
@@ -142,6 +147,68 @@ def test_tracking_window_follows_the_code(kind: str) -> None:
         M[:3, 3] += np.array([0.003, 0.0, 0.0])
     assert len(modes) >= 8 and modes[0] == "search"
     assert modes.count("track") >= len(modes) // 2
+
+
+class CountingQrDetector:
+    """``cv2.QRCodeDetector`` counting its decodes (a wrapper: OpenCV's classes do not
+    subclass safely)."""
+
+    decodes = 0
+    opencv_class = cv2.QRCodeDetector
+
+    def __init__(self) -> None:
+        self._detector = self.opencv_class()
+
+    def detect(self, grey: np.ndarray) -> tuple[bool, np.ndarray | None]:
+        return self._detector.detect(grey)
+
+    def detectAndDecode(self, grey: np.ndarray) -> tuple:
+        CountingQrDetector.decodes += 1
+        return self._detector.detectAndDecode(grey)
+
+
+def moving_poses(rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    """``n`` poses of a code 0.28 m away, 15 deg tilt, moving 3 mm and 1.5 deg per frame."""
+    M = pose_facing(rng, 0.28, 15.0)
+    step = make_pose(exp_rot(np.radians([1.5, 0.5, 0.0])), np.array([0.003, -0.002, 0.0]))
+    out = []
+    for _ in range(n):
+        out.append(M.copy())
+        M = M @ step
+    return out
+
+
+def test_qr_tracked_without_decoding(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Decoded once to acquire, the moving code is then tracked without a decode (finder
+    patterns in the enlarged window around the predicted corners): every frame found,
+    >= 10 of the 11 after the first in "track" mode, each within 5 mm and 5 deg."""
+    monkeypatch.setattr(cv2, "QRCodeDetector", CountingQrDetector)
+    CountingQrDetector.decodes = 0
+    rng = np.random.default_rng(11)
+    tracker = QrHandTracker(CAM)
+    modes = []
+    for k, M in enumerate(moving_poses(rng, 12)):
+        obs = tracker.track(render("qr", M, rng), CAM, stamp=k)
+        assert obs.ok, obs.reason
+        et, er = pose_error(obs.cMh, M)
+        assert 1e3 * et < 5.0 and np.degrees(er) < 5.0
+        modes.append(obs.mode)
+    assert modes[0] == "search" and modes[1:].count("track") >= 10
+    assert CountingQrDetector.decodes <= 2 * (1 + modes.count("search"))
+
+
+@pytest.mark.parametrize(("kind", "content"), [("qr", "PEPPER-LH"), ("aruco", QR_CONTENT)])
+def test_swapped_code_not_tracked_as_ours(kind: str, content: str) -> None:
+    """The plate's QR code tracked for 4 frames, then another code at the same moving poses
+    (another QR text, or an ArUco marker): never reported, while tracking nor after the
+    tracker lost it and searched again (re-acquisition needs our text decoded)."""
+    rng = np.random.default_rng(13)
+    tracker = QrHandTracker(CAM)
+    for k, M in enumerate(moving_poses(rng, 12)):
+        swapped = k >= 4
+        image = render(kind, M, rng, content=content) if swapped else render("qr", M, rng)
+        obs = tracker.track(image, CAM, stamp=k)
+        assert obs.ok != swapped, (k, obs.reason)
 
 
 @pytest.mark.parametrize("kind", ["qr", "aruco"])
