@@ -61,7 +61,7 @@ translation only if it moves away from the predicted position.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -179,7 +179,30 @@ class FollowServo:
             if wv.size >= 2 and np.all(np.isfinite(wv[:2])):
                 v_p = wv[:2].copy()
         nominal = self._nominal(px, py, v_p if velocity_b is not None else None)
-        return self._keep_clear(np.array([px, py]), v_p, nominal)
+        return self._keep_clear(np.array([px, py]), v_p, self._never_closer(px, py, nominal))
+
+    def _never_closer(self, px: float, py: float, cmd: FollowCommand) -> FollowCommand:
+        r"""Nearer than ``Z*``, no translation towards the person.
+
+        .. math:: v \leftarrow v - \max(0, v \cdot \hat p)\,\hat p \quad
+                  \text{if } \|p\| < Z^*
+
+        The law's depth feature is ``Z = p_x``, so while it turns towards an off-axis person
+        it may drive forward to hold ``Z`` (``dZ/dt = -v_x + w_z p_y``), closing the true
+        distance to a person who is already too near (a blind walker beside the robot, 0.53 m,
+        issue #13). Only the radial part is removed; without the lateral DOF that is
+        ``v_x = 0``.
+        """
+        d = math.hypot(px, py)
+        vx, vy, wz = cmd.base_velocity
+        radial = (vx * px + vy * py) / d if d > 1e-9 else 0.0
+        if d >= self.config.desired_distance_m or radial <= 0.0:
+            return cmd
+        if self.config.use_lateral:
+            vx, vy = vx - radial * px / d, vy - radial * py / d
+        else:
+            vx = 0.0
+        return replace(cmd, base_velocity=(vx, vy, wz))
 
     def _nominal(self, px: float, py: float, v_p: np.ndarray | None) -> FollowCommand:
         """The follow law without the safety check (``v_p``: person velocity or None)."""

@@ -179,3 +179,28 @@ def test_closed_loop_follows_a_walker(noisy: bool) -> None:
     assert min(distances) > 0.6  # never closer than the safety distance
     assert max(errs_after) < 0.3  # within 0.3 m of Z* once converged (after 4 s)
     assert np.mean(errs_after[-100:]) < 0.05  # settled at Z* behind the stopped person
+
+
+def test_never_translates_towards_a_person_nearer_than_z_star() -> None:
+    """Turning towards an off-axis person nearer than Z*, the depth-feature law would drive
+    forward (dZ/dt = -vx + wz py); the servo removes the translation towards the person, and
+    leaves the command alone beyond Z*."""
+    cfg = FollowConfig()
+    servo = FollowServo(cfg)
+    p = np.array([0.66, 0.52])  # [m] 0.84 m < Z* = 1.2 m, 38 deg off the heading
+    walk = np.array([0.0, 1.0])  # [m/s] walking across, to the robot's left
+    nominal = servo._nominal(float(p[0]), float(p[1]), walk)
+    assert nominal.base_velocity[0] > 0.5  # the feed-forward alone drives forward, at them
+    cmd = servo.step(p, walk)
+    v = np.array(cmd.base_velocity[:2])
+    assert float(v @ p) / np.linalg.norm(p) <= 1e-12
+    assert cmd.base_velocity[2] == pytest.approx(nominal.base_velocity[2])  # still turns
+    far = np.array([2.0, 0.3])  # beyond Z*: the law's command unchanged
+    free = FollowServo(cfg)
+    assert (
+        free.step(far, np.zeros(2)).base_velocity
+        == free._nominal(2.0, 0.3, np.zeros(2)).base_velocity
+    )
+    lateral = FollowServo(FollowConfig(use_lateral=True))
+    v_lat = np.array(lateral.step(p, walk).base_velocity[:2])
+    assert float(v_lat @ p) / np.linalg.norm(p) <= 1e-9
