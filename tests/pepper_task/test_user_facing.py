@@ -317,6 +317,9 @@ def test_interrupt_stops_the_robot_and_writes_the_report(
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # as a terminal's foreground job gets it: a shell running the suite in the background
+        # (CI) starts its children with SIGINT ignored, and Python then keeps it ignored
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     ticks = out / "ticks.jsonl"
     deadline = time.monotonic() + 120
