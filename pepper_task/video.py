@@ -11,14 +11,20 @@ time), captioned by OpenCV with the sim time, the stage and its task error. It i
 with imageio + imageio-ffmpeg rather than OpenCV's ``VideoWriter``: the pip wheel of
 ``opencv-python-headless`` encodes MP4 only as MPEG-4 part 2 (``mp4v``), which browsers and
 GitHub do not play, while imageio-ffmpeg ships an ffmpeg with libx264 (H.264, yuv420p) on
-every platform, needing no system ffmpeg. Frames are streamed to ffmpeg as the run goes (a
-long run never holds its video in memory) into ``mission.partial.mp4``, which
-:meth:`MissionVideo.finish` closes and renames after ``report.json`` is written.
+every platform, needing no system ffmpeg. The run hands each frame's state to a worker
+process that renders and streams it to ffmpeg as the run goes (a long run never holds its
+video in memory, and the rendering runs beside the mission, not in it) into
+``mission.partial.mp4``, which :meth:`MissionVideo.finish` closes and renames after
+``report.json`` is written.
 """
 
 from __future__ import annotations
 
+import multiprocessing
+import pickle
+import signal
 from collections.abc import Callable
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -108,14 +114,76 @@ def caption(image: np.ndarray, lines: list[str]) -> np.ndarray:
 
 VIDEO_NAME = "mission.mp4"
 PARTIAL_NAME = "mission.partial.mp4"  # the video while the run lasts
+FINISH_TIMEOUT = 120.0  # [s] wall: the worker renders its backlog (~30 ms a frame) within it
+
+
+def _open_writer(path: Path, fps: float) -> Any:
+    import imageio.v2 as imageio
+
+    return imageio.get_writer(
+        path,
+        format="FFMPEG",
+        fps=fps,
+        codec="libx264",
+        pixelformat="yuv420p",
+        macro_block_size=8,
+        ffmpeg_log_level="error",
+    )
+
+
+def _video_worker(conn: Connection, model_bytes: bytes, path: str, fps: float) -> None:
+    """The video's process: renders each ``(FreeShot, caption lines)`` it receives with a
+    GL context and a copy of the model of its own, and streams the frames to ffmpeg; on
+    ``None`` (or the run's end of the pipe closing) it closes the file and answers
+    ``(frames, error)``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run handles ^C, then ends the video
+    from pepper_task.gl import configure_headless_gl
+
+    configure_headless_gl()  # before mujoco is imported (by unpickling the model)
+    frames, error, renderer, writer = 0, "", None, None
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:  # the run is gone: close what there is
+            break
+        if msg is None:
+            break
+        if error:
+            continue
+        try:
+            if renderer is None:
+                from sim.world import ShotRenderer
+
+                renderer = ShotRenderer(pickle.loads(model_bytes))
+                writer = _open_writer(Path(path), fps)
+            shot, lines = msg
+            writer.append_data(caption(renderer.render(shot), lines))
+            frames += 1
+        except Exception as exc:  # reported by finish(), the run goes on
+            error = f"{type(exc).__name__}: {exc}"
+    try:
+        if writer is not None:
+            writer.close()
+    except Exception as exc:
+        error = error or f"{type(exc).__name__}: {exc}"
+    if renderer is not None:
+        renderer.close()
+    try:
+        conn.send((frames, error))
+    except (BrokenPipeError, EOFError, OSError):
+        pass
 
 
 class MissionVideo:
     """The third-person video of a run (module doc), a listener of
     :class:`pepper_task.recorder.Recorder`: ``(root, t, stage, errors)`` after each tick.
 
-    A failure while rendering or encoding never stops the mission: the video stops there
-    and :meth:`finish` reports the error.
+    Off the mission's critical path: each due frame costs the run only a copy of the state
+    (:meth:`sim.video_camera.FollowCamera.shot`); a process of its own renders it
+    (:class:`sim.world.ShotRenderer`, the same pixels as rendering in the run) and encodes,
+    on the machine's other core. A full pipe makes the run wait for the worker, so memory
+    stays bounded. A failure while rendering or encoding never stops the mission: the video
+    stops there and :meth:`finish` reports the error.
     """
 
     def __init__(
@@ -124,41 +192,67 @@ class MissionVideo:
         self.out = out
         self.camera = camera  # sim.video_camera.FollowCamera
         self.error_text = error_text  # (stage, errors) -> the stage's task error as text
-        self.frames = 0
+        self.frames = 0  # sent to the worker; finish() takes the worker's count
         self.error = ""
-        self._writer: Any = None
+        self._conn: Connection | None = None
+        self._worker: Any = None
 
-    def _open(self) -> Any:
-        import imageio.v2 as imageio
-
-        return imageio.get_writer(
-            self.out / PARTIAL_NAME,
-            format="FFMPEG",
-            fps=1.0 / self.camera.config.period,
-            codec="libx264",
-            pixelformat="yuv420p",
-            macro_block_size=8,
-            ffmpeg_log_level="error",
+    def _start(self) -> None:
+        ctx = multiprocessing.get_context("spawn")  # no fork of a process holding GL and threads
+        parent, child = ctx.Pipe()
+        model = pickle.dumps(self.camera.world.model)
+        fps = 1.0 / self.camera.config.period
+        self._worker = ctx.Process(
+            target=_video_worker,
+            args=(child, model, str(self.out / PARTIAL_NAME), fps),
+            name="pepper-task-video",
+            daemon=True,
         )
+        self._worker.start()
+        child.close()
+        self._conn = parent
 
     def __call__(self, root: Any, t: float, stage: str, errors: dict[str, float]) -> None:
         if self.error or not self.camera.due():
             return
         try:
-            image = self.camera.frame()
+            shot = self.camera.shot()
             lines = [f"t = {t:5.1f} s   {stage}", self.error_text(stage, errors)]
-            if self._writer is None:
-                self._writer = self._open()
-            self._writer.append_data(caption(image, [x for x in lines if x]))
+            if self._conn is None:
+                self._start()
+            assert self._conn is not None
+            self._conn.send((shot, [x for x in lines if x]))
             self.frames += 1
         except Exception as exc:  # a broken video must not stop the mission
             self.error = f"{type(exc).__name__}: {exc}"
 
+    def _collect(self) -> None:
+        """End the worker: its frame count and error, the process joined."""
+        conn, worker = self._conn, self._worker
+        self._conn = self._worker = None
+        if conn is None:
+            return
+        try:
+            conn.send(None)
+            if not conn.poll(FINISH_TIMEOUT):
+                raise TimeoutError(f"the video worker did not finish in {FINISH_TIMEOUT:.0f} s")
+            frames, error = conn.recv()
+            self.frames = frames
+            self.error = self.error or error
+        except (BrokenPipeError, EOFError, OSError, TimeoutError) as exc:
+            self.error = self.error or f"video worker lost: {type(exc).__name__}: {exc}"
+        finally:
+            conn.close()
+            worker.join(timeout=5.0)
+            if worker.is_alive():
+                worker.kill()
+                worker.join()
+
     def finish(self) -> dict[str, Any]:
         """Close the video and name it ``mission.mp4``; what the report says about it."""
+        self._collect()
         try:
-            if self._writer is not None:
-                self._writer.close()
+            if (self.out / PARTIAL_NAME).exists():
                 (self.out / PARTIAL_NAME).replace(self.out / VIDEO_NAME)
         except Exception as exc:
             self.error = self.error or f"{type(exc).__name__}: {exc}"

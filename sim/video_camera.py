@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from core.errors import ConfigError
-from sim.world import World
+from sim.world import FreeShot, World
 
 
 @dataclass(frozen=True)
@@ -68,8 +68,9 @@ class FollowCamera:
         """True when ``period`` s of sim time have passed since the last frame (or none yet)."""
         return self._last is None or self.world.time - self._last >= self.config.period - 1e-9
 
-    def frame(self) -> np.ndarray:
-        """(height, width, 3) RGB of the current state; the frame clock restarts now."""
+    def shot(self) -> FreeShot:
+        """The current state and view (:class:`sim.world.FreeShot`), to render here or in
+        another process; the frame clock restarts now."""
         c, t = self.config, self.world.time
         x, y, yaw = (float(self.world.data.qpos[a]) for a in self._qadr)
         if self._heading is None:
@@ -80,4 +81,9 @@ class FollowCamera:
         self._t_heading = self._last = t
         azimuth = math.degrees(self._heading) + c.azimuth_offset
         lookat = np.array([x, y, c.lookat_height])
-        return self.world.render_free(lookat, (c.distance, azimuth, c.elevation), c.width, c.height)
+        return self.world.free_shot(lookat, (c.distance, azimuth, c.elevation), c.width, c.height)
+
+    def frame(self) -> np.ndarray:
+        """(height, width, 3) RGB of the current state, rendered now; the frame clock
+        restarts now."""
+        return self.world.render_shot(self.shot())

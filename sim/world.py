@@ -276,6 +276,90 @@ def _floor_fills_view(pos: np.ndarray, corners: list[np.ndarray], near: float, z
     return True
 
 
+def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None:
+    """The id of the infinite, opaque, upward floor plane that ``option`` shows (it hides
+    the skybox when it fills a view), or None."""
+    m = model
+    try:
+        g = m.geom("floor").id
+    except KeyError:
+        return None
+    mat = m.geom_matid[g]
+    alpha = m.mat_rgba[mat, 3] if mat >= 0 else m.geom_rgba[g, 3]
+    frame = np.zeros(9)
+    mujoco.mju_quat2Mat(frame, m.geom_quat[g])
+    upward = m.geom_bodyid[g] == 0 and np.allclose(frame[[2, 5, 8]], [0.0, 0.0, 1.0])
+    infinite = m.geom_type[g] == _PLANE and m.geom_size[g, 0] <= 0 and m.geom_size[g, 1] <= 0
+    shown = bool(option.geomgroup[m.geom_group[g]])
+    return g if infinite and alpha >= 1.0 and upward and shown else None
+
+
+@dataclass(frozen=True)
+class FreeShot:
+    """One frame of MuJoCo's free camera, to render here or in another process: the state
+    it shows (copied from the world) and the view."""
+
+    time: float  # [s] sim time of the state
+    qpos: np.ndarray
+    mocap_pos: np.ndarray
+    mocap_quat: np.ndarray
+    light_diffuse: np.ndarray  # the lights (World.set_light changes them)
+    headlight: tuple[np.ndarray, np.ndarray]  # its (ambient, diffuse)
+    lookat: np.ndarray  # (3,) [m]
+    view: tuple[float, float, float]  # distance [m], azimuth [deg], elevation [deg]
+    width: int  # [px]
+    height: int  # [px]
+
+
+def _pose_shot(model: mujoco.MjModel, data: mujoco.MjData, shot: FreeShot) -> mujoco.MjvCamera:
+    """Put ``shot``'s state into ``data`` (kinematics only) and return its free camera."""
+    data.qpos[:], data.mocap_pos[:], data.mocap_quat[:] = shot.qpos, shot.mocap_pos, shot.mocap_quat
+    data.time = shot.time
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = shot.lookat
+    cam.distance, cam.azimuth, cam.elevation = shot.view
+    return cam
+
+
+def view_scene_option() -> mujoco.MjvOption:
+    """The third-person view's geom groups: the robot's (0-2) and its head shell (4)."""
+    option = mujoco.MjvOption()
+    option.geomgroup[4] = 1
+    return option
+
+
+class ShotRenderer:
+    """Renders :class:`FreeShot`s of a world's model with a GL context of its own: in a
+    process other than the world's (the mission video's worker), from a copy of the model
+    (``MjModel`` pickles). The pixels are :meth:`World.render_free`'s
+    (tests/sim/test_sim_video_camera.py compares them)."""
+
+    def __init__(self, model: mujoco.MjModel) -> None:
+        self.model = model
+        self._data = mujoco.MjData(model)
+        self._option = view_scene_option()
+        self._floor = _opaque_floor(model, mujoco.MjvOption())
+        self._renderer = SceneRenderer(model)
+
+    def render(self, shot: FreeShot) -> np.ndarray:
+        """(height, width, 3) uint8 RGB of ``shot``."""
+        m = self.model
+        m.light_diffuse[:] = shot.light_diffuse
+        m.vis.headlight.ambient[:], m.vis.headlight.diffuse[:] = shot.headlight
+        cam = _pose_shot(m, self._data, shot)
+        size = (shot.width, shot.height, False)
+        scene = self._renderer.update(size, self._data, cam, self._option)
+        _cull_out_of_view(scene, m, self._data, self._floor, shot.width / shot.height)
+        return self._renderer.rgb(scene, shot.width, shot.height)
+
+    def close(self) -> None:
+        """Free the GL context (idempotent)."""
+        self._renderer.close()
+
+
 class World:
     """MuJoCo model + data + fixed-step physics + cameras for one seeded episode."""
 
@@ -322,8 +406,7 @@ class World:
             self.model.vis.headlight.diffuse.copy(),
         )
         self._robot_scene_option = mujoco.MjvOption()  # groups 0-2: no head shell, no sites
-        self._view_scene_option = mujoco.MjvOption()
-        self._view_scene_option.geomgroup[4] = 1  # the third-person view shows the head
+        self._view_scene_option = view_scene_option()  # the third-person view shows the head
         self.box_body = self.model.body("box").id
         self._floor = self._opaque_floor()
         self.person_mocap = int(self.model.body("person").mocapid[0])
@@ -500,21 +583,7 @@ class World:
 
     # ------------------------------------------------------------------ cameras
     def _opaque_floor(self) -> int | None:
-        """The id of the infinite, opaque, upward floor plane the robot's cameras show (it
-        hides the skybox when it fills a view), or None."""
-        m = self.model
-        try:
-            g = m.geom("floor").id
-        except KeyError:
-            return None
-        mat = m.geom_matid[g]
-        alpha = m.mat_rgba[mat, 3] if mat >= 0 else m.geom_rgba[g, 3]
-        frame = np.zeros(9)
-        mujoco.mju_quat2Mat(frame, m.geom_quat[g])
-        upward = m.geom_bodyid[g] == 0 and np.allclose(frame[[2, 5, 8]], [0.0, 0.0, 1.0])
-        infinite = m.geom_type[g] == _PLANE and m.geom_size[g, 0] <= 0 and m.geom_size[g, 1] <= 0
-        shown = bool(self._robot_scene_option.geomgroup[m.geom_group[g]])
-        return g if infinite and alpha >= 1.0 and upward and shown else None
+        return _opaque_floor(self.model, self._robot_scene_option)
 
     def _expose_due(self) -> None:
         """Record the exposures due by now; ``_next_exposure`` [s]: the first one still to come."""
@@ -597,28 +666,45 @@ class World:
         option = self._robot_scene_option if robot_view else self._view_scene_option
         return self._draw(self.data, camera, (w, h, depth), option)
 
+    def free_shot(
+        self, lookat: np.ndarray, view: tuple[float, float, float], width: int, height: int
+    ) -> FreeShot:
+        """The current state seen by MuJoCo's free camera looking at ``lookat`` (3,) [m]
+        from ``view`` = (distance [m], azimuth [deg], elevation [deg]), as a
+        :class:`FreeShot` (copies: the world may step on while it is rendered elsewhere)."""
+        d, m = self.data, self.model
+        return FreeShot(
+            time=float(d.time),
+            qpos=d.qpos.copy(),
+            mocap_pos=d.mocap_pos.copy(),
+            mocap_quat=d.mocap_quat.copy(),
+            light_diffuse=m.light_diffuse.copy(),
+            headlight=(m.vis.headlight.ambient.copy(), m.vis.headlight.diffuse.copy()),
+            lookat=np.array(lookat, dtype=float),
+            view=(float(view[0]), float(view[1]), float(view[2])),
+            width=int(width),
+            height=int(height),
+        )
+
     def render_free(
         self, lookat: np.ndarray, view: tuple[float, float, float], width: int, height: int
     ) -> np.ndarray:
         """(height, width, 3) RGB of the current state from MuJoCo's free camera (the
-        third-person view, head shell shown) looking at ``lookat`` (3,) [m] from ``view`` =
-        (distance [m], azimuth [deg], elevation [deg]).
+        third-person view, head shell shown), see :meth:`free_shot`.
 
         The physics is not touched: the state (joints, mocap poses) is copied into a private
         ``MjData`` whose kinematics alone are computed, so a run renders or not alike.
         """
+        return self.render_shot(self.free_shot(lookat, view, width, height))
+
+    def render_shot(self, shot: FreeShot) -> np.ndarray:
+        """(height, width, 3) RGB of a :meth:`free_shot` of this world, rendered here (its
+        lights as they are now, which are the shot's unless the light changed since)."""
         if self._view_data is None:
             self._view_data = mujoco.MjData(self.model)
-        vd, d = self._view_data, self.data
-        vd.qpos[:], vd.mocap_pos[:], vd.mocap_quat[:] = d.qpos, d.mocap_pos, d.mocap_quat
-        vd.time = d.time
-        mujoco.mj_kinematics(self.model, vd)
-        mujoco.mj_camlight(self.model, vd)
-        cam = mujoco.MjvCamera()
-        cam.type = mujoco.mjtCamera.mjCAMERA_FREE
-        cam.lookat[:] = lookat
-        cam.distance, cam.azimuth, cam.elevation = view
-        return self._draw(vd, cam, (width, height, False), self._view_scene_option)
+        cam = _pose_shot(self.model, self._view_data, shot)
+        size = (shot.width, shot.height, False)
+        return self._draw(self._view_data, cam, size, self._view_scene_option)
 
     def close(self) -> None:
         """Free the renderer's GL context."""

@@ -48,3 +48,29 @@ def test_heading_follows_the_robot_low_passed() -> None:
 def test_bad_video_settings_are_one_clear_error(bad: dict) -> None:
     with pytest.raises(ConfigError, match="video"):
         FollowCameraConfig(**bad)
+
+
+def test_a_shot_rendered_from_a_pickled_model_is_the_worlds_own_frame() -> None:
+    """The mission video renders in a worker process from a copy of the model
+    (pepper_task/video.py): its pixels must be the run's own, lights changed or not."""
+    import pickle
+
+    from sim.world import ShotRenderer
+
+    world = World(WorldConfig(seed=2))
+    camera = FollowCamera(world, FollowCameraConfig(width=160, height=120))
+    copy = ShotRenderer(pickle.loads(pickle.dumps(world.model)))
+    for light in (1.0, 0.4):
+        world.set_light(light)
+        for _ in range(4):
+            world.step_control()
+        shot = camera.shot()
+        here = world.render_shot(shot)
+        assert float(here.std()) > 10.0
+        np.testing.assert_array_equal(copy.render(shot), here)
+    dark, bright = copy.render(shot), None
+    world.set_light(1.0)
+    bright = copy.render(camera.shot())  # the shot carries the lights, not the copy's model
+    assert float(bright.mean()) > float(dark.mean()) + 5.0
+    copy.close()
+    world.close()
