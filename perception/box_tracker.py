@@ -27,6 +27,7 @@ Light changes: the grey image is normalised to a median of 128 grey levels befor
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -88,12 +89,21 @@ class BoxTrackerConfig:
     normalise_light: bool = True
     min_sites: int = 16  # quality denominator floor: fewer expected sites cannot score 1
     max_range_fraction: float = 0.3  # search range <= this x the box's apparent width
+    # [s] of image time before another initialisation after one that saw the box but
+    # confirmed no pose: one costs 100-250 ms of CPU, and a frame later (15 fps) the view has
+    # barely changed (a box held in the hand failed 16 times in a row in a mission, 2.5 s of
+    # CPU). 0: try on every frame. A frame with no box face in it costs ~2 ms, no wait.
+    init_retry_interval: float = 0.2
 
     def __post_init__(self) -> None:
         if not 0 <= self.quality_threshold <= 1 or not 0 <= self.init_quality <= 1:
             raise ConfigError("box tracker: quality thresholds must be in [0, 1]")
         if self.init_range < 1 or not self.track_ranges:
             raise ConfigError("box tracker: empty search ranges")
+        if not (self.init_retry_interval >= 0 and math.isfinite(self.init_retry_interval)):
+            raise ConfigError(
+                f"box tracker: init_retry_interval must be >= 0, got {self.init_retry_interval}"
+            )
 
 
 @dataclass(frozen=True)
@@ -147,6 +157,7 @@ class BoxTracker:
         self._contrast: dict = {}
         self.klt.reset()
         self.n_initialisations = 0
+        self._retry_at = -math.inf  # [s] image time of the next initialisation allowed
 
     # ------------------------------------------------------------------ helpers
     def _grey(self, image: np.ndarray) -> np.ndarray:
@@ -295,6 +306,7 @@ class BoxTracker:
                 hyps.append(h)
         if not hyps:
             self.cMo = None
+            self._retry_at = stamp + cfg.init_retry_interval
             return self._observation("lost", f"{why}; box seen, no pose converged", None, stamp)
         best = max(hyps, key=lambda h: h.score)
         # The box's geometry is symmetric (square section): a symmetric pose that the colours
@@ -317,6 +329,7 @@ class BoxTracker:
             or (best.hue < cfg.init_min_hue)
         ):
             self.cMo = None
+            self._retry_at = stamp + cfg.init_retry_interval
             return self._observation(
                 "lost",
                 f"{why}; box seen but not confirmed (quality {fit.quality:.2f}, "
@@ -344,6 +357,14 @@ class BoxTracker:
         K = intrinsics
         grey = self._grey(image)
         if self.cMo is None:
+            if stamp < self._retry_at - 1e-9:
+                return self._observation(
+                    "lost",
+                    f"no pose yet; next initialisation at {self._retry_at:.2f} s "
+                    "(the last saw the box but confirmed no pose)",
+                    None,
+                    stamp,
+                )
             return self._initialise(image, grey, K, stamp, "no pose yet")
         grey8 = np.clip(grey, 0, 255).astype(np.uint8)
         use_klt = cfg.use_klt and self.klt.track(grey8) > 0

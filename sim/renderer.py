@@ -3,13 +3,13 @@
 ``mujoco.Renderer`` makes a GL context and an ``MjrContext`` per instance, i.e. per image
 size here: the robot's colour cameras, its depth camera and the third-person video each had
 one. An ``MjrContext`` costs ~0.2 s of CPU to make (it uploads the textures and compiles a
-display list per plane: the infinite floor is 200 x 200 cells), and all of them hold the same
+display list per plane: the floor is 200 x 200 cells), and all of them hold the same
 model. :class:`SceneRenderer` makes one, offscreen (the model's ``offwidth`` x
 ``offheight`` buffer), and renders any view that fits into the lower-left corner of it,
 which is what ``mujoco.Renderer`` does too.
 
 Each view keeps its own ``MjvScene`` (:meth:`SceneRenderer.scene`, by a key): MuJoCo
-centres the infinite plane's grid on the camera of the scene's previous update, so a scene
+centres an infinite plane's grid on the camera of the scene's previous update, so a scene
 shared by two views would shade the floor of one from the other's last position.
 
 The pixels are ``mujoco.Renderer``'s (tests/sim/test_sim_renderer.py compares them bit for

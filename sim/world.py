@@ -261,8 +261,9 @@ def _floor_fills_view(pos: np.ndarray, corners: list[np.ndarray], near: float, z
     near plane, distance ``near`` along the view) hits the floor plane z = ``z0`` within
     :data:`SKY_HIDDEN_WITHIN` [m] of the camera, in depth and horizontally. Every ray
     between them then hits it inside the corners' quadrilateral (a central projection maps
-    the frustum's section onto it), well inside the far plane (40 m) and the drawn extent
-    of the infinite plane (~42 m around the camera): the floor hides the whole sky.
+    the frustum's section onto it), well inside the far plane (40 m) and the floor's drawn
+    extent (an infinite plane's ~42 m around the camera; a finite floor's 40 m or more from
+    its centre, where the robot stays within 20 m): the floor hides the whole sky.
     """
     height = pos[2] - z0
     if height <= 0:
@@ -277,8 +278,9 @@ def _floor_fills_view(pos: np.ndarray, corners: list[np.ndarray], near: float, z
 
 
 def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None:
-    """The id of the infinite, opaque, upward floor plane that ``option`` shows (it hides
-    the skybox when it fills a view), or None."""
+    """The id of the opaque, upward floor plane, infinite or at least 40 m in every
+    direction from its centre, that ``option`` shows (it hides the skybox when it fills a
+    view), or None."""
     m = model
     try:
         g = m.geom("floor").id
@@ -289,7 +291,11 @@ def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None
     frame = np.zeros(9)
     mujoco.mju_quat2Mat(frame, m.geom_quat[g])
     upward = m.geom_bodyid[g] == 0 and np.allclose(frame[[2, 5, 8]], [0.0, 0.0, 1.0])
-    infinite = m.geom_type[g] == _PLANE and m.geom_size[g, 0] <= 0 and m.geom_size[g, 1] <= 0
+    # infinite, or so large that a camera within SKY_HIDDEN_WITHIN of its centre sees its
+    # edge only beyond _floor_fills_view's reach (the scene's is 80 x 80 m)
+    half = m.geom_size[g, :2]
+    covers = bool(np.all(half <= 0) or np.all(half >= 2.0 * SKY_HIDDEN_WITHIN))
+    infinite = m.geom_type[g] == _PLANE and covers
     shown = bool(option.geomgroup[m.geom_group[g]])
     return g if infinite and alpha >= 1.0 and upward and shown else None
 

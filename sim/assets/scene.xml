@@ -36,7 +36,9 @@
              width="64" height="64"/>
     <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.42 0.42 0.40" rgb2="0.36 0.36 0.34"
              width="256" height="256"/>
-    <material name="floor" texture="floor_tex" texrepeat="8 8" reflectance="0" specular="0.1"/>
+    <!-- 8 checker textures per metre, as MuJoCo maps them on an infinite plane -->
+    <material name="floor" texture="floor_tex" texrepeat="8 8" texuniform="true" reflectance="0"
+              specular="0.1"/>
     <!-- neutral medium grey: no hue of its own, so the box detector segments the faces by hue -->
     <material name="table_top" rgba="0.5 0.5 0.5 1" specular="0.1" shininess="0.1"/>
     <material name="table_leg" rgba="0.25 0.22 0.2 1"/>
@@ -53,7 +55,12 @@
            directional="false" castshadow="false"/>
     <light name="fill" pos="-1.5 1.5 2.5" dir="0.5 -0.5 -1" diffuse="0.35 0.35 0.35" specular="0 0 0"
            castshadow="false"/>
-    <geom name="floor" class="world" type="plane" size="0 0 0.05" material="floor"/>
+    <!-- 80 x 80 m, drawn in 0.4 m cells (a plane collides as an infinite one whatever its size).
+         An infinite plane is drawn as 200 x 200 cells around the camera whatever its spacing:
+         with llvmpipe 4.2-4.9 ms per 320x240 frame against 2.6-2.9 ms for this one, the same
+         pixels within 0.2-1.0 DN on the bottom camera (no horizon haze: that MuJoCo draws only
+         for infinite planes) -->
+    <geom name="floor" class="world" type="plane" size="40 40 0.4" material="floor"/>
 
     <!-- table: 0.80 (x) x 1.60 (y) m top, 0.04 m thick, top surface at z = 0.70 m; legs at the
          corners (5 cm in). 1.60 m wide so that the base (0.22 m radius), standing where it grasps

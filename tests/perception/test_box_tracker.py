@@ -121,3 +121,25 @@ def test_initialisation_success_rate(bw: BoxWorld) -> None:
 def test_config_validation() -> None:
     with pytest.raises(ValueError):
         BoxTrackerConfig(quality_threshold=1.5)
+
+
+@pytest.mark.parametrize("interval", [0.2, 0.0])
+def test_a_failed_initialisation_waits_its_retry_interval(bw, run_sequence, interval) -> None:
+    """An initialisation that saw the box but confirmed no pose (here: a texture agreement
+    nothing can reach) is tried again only ``init_retry_interval`` s of image time later;
+    the frames between are ``lost`` at ~no cost; 0 tries on every frame."""
+    frames, _ = run_sequence
+    f = frames[0]
+    tracker = BoxTracker(config=BoxTrackerConfig(init_min_ncc=1.01, init_retry_interval=interval))
+    statuses, counts = [], []
+    for k in range(6):  # 15 fps: 0, 0.067, ..., 0.333 s after the first frame
+        statuses.append(tracker.track(f.image, bw.K, f.stamp + k / 15.0).status)
+        counts.append(tracker.n_initialisations)
+    assert statuses == ["lost"] * 6
+    if interval > 0:
+        assert counts == [1, 1, 1, 2, 2, 2]  # tried at 0, then at 0.2 s
+    else:
+        assert counts == [1, 2, 3, 4, 5, 6]
+    tracker.reset()  # a reset forgets the wait
+    tracker.track(f.image, bw.K, f.stamp + 0.4)
+    assert tracker.n_initialisations == 1
