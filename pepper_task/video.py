@@ -251,8 +251,8 @@ class MissionVideo:
     def finish(self) -> dict[str, Any]:
         """Close the video and name it ``mission.mp4``; what the report says about it."""
         self._collect()
-        try:
-            if (self.out / PARTIAL_NAME).exists():
+        try:  # a video cut short by an error keeps its partial name
+            if not self.error and (self.out / PARTIAL_NAME).exists():
                 (self.out / PARTIAL_NAME).replace(self.out / VIDEO_NAME)
         except Exception as exc:
             self.error = self.error or f"{type(exc).__name__}: {exc}"

@@ -154,3 +154,31 @@ def test_no_video_skips_the_video(tmp_path: Path) -> None:
     report = json.loads((out / "report.json").read_text())
     assert not (out / "mission.mp4").exists()
     assert "video" not in report and "video_frames" not in report
+
+
+def test_a_video_worker_that_dies_costs_the_video_not_the_run(tmp_path: Path) -> None:
+    """The video renders in a process of its own (pepper_task/video.py): when it dies
+    mid-run the next frame's hand-over fails, the video stops there and finish() reports
+    the error (and the frames handed over) instead of raising; the cut video keeps its
+    partial name."""
+    from pepper_task.video import MissionVideo
+    from sim.video_camera import FollowCamera
+    from sim.world import World, WorldConfig
+
+    world = World(WorldConfig(seed=0))
+    camera = FollowCamera(world, FollowCameraConfig(width=64, height=48, period=0.05))
+    video = MissionVideo(tmp_path, camera, lambda stage, errors: "")
+    for _ in range(3):
+        video(None, world.time, "base_servo", {})
+        world.step_control()
+    assert video.frames == 3 and not video.error
+    video._worker.kill()
+    video._worker.join()
+    for _ in range(3):
+        video(None, world.time, "base_servo", {})  # a closed pipe: one error, no raise
+        world.step_control()
+    result = video.finish()
+    assert "video_error" in result and "BrokenPipeError" in result["video_error"]
+    assert result["video_frames"] == 3
+    assert not (tmp_path / "mission.mp4").exists()
+    world.close()
