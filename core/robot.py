@@ -122,3 +122,22 @@ def check_joint_names(names: Sequence[str], known: Mapping[str, object]) -> None
 def odometry_pose(robot: RobotInterface) -> np.ndarray:
     """``odomMb`` (4, 4): the base in the odometry frame, from ``robot.base_odometry()``."""
     return planar_pose(*(float(v) for v in robot.base_odometry()))
+
+
+def observed_camera_frame(robot: RobotInterface, name: str = "CameraBottom") -> CameraFrame | None:
+    """The newest frame of camera ``name`` as the controller was given it, for recordings.
+
+    A robot whose reads draw randomness (:class:`sim.realism.RealisticRobot`: frames put on
+    its link, drops, exposure) offers ``observed_camera_frame``, which samples nothing, so a
+    recording (the camera GIF, Rerun) never changes what the controller gets; any other robot
+    is read directly, a read has no side effect there.
+    """
+    peek = getattr(robot, "observed_camera_frame", None)
+    return peek(name) if peek is not None else robot.camera_frame(name)
+
+
+def observed_joint_positions(robot: RobotInterface) -> np.ndarray:
+    """Every joint's encoder reading as the controller last got it, for recordings (see
+    :func:`observed_camera_frame`: a realistic robot's encoder noise is drawn per read)."""
+    peek = getattr(robot, "observed_joint_positions", None)
+    return np.asarray(peek() if peek is not None else robot.joint_positions(), dtype=float)

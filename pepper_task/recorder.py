@@ -23,6 +23,7 @@ from py_trees.common import Status
 
 from behaviours import keys
 from behaviours.common import read
+from core.robot import observed_camera_frame
 from trees.report import retries_per_stage, statuses
 from trees.stages import STAGE_TABLE
 
@@ -158,7 +159,7 @@ class Recorder:
     def _keep_frame(self, t: float, stage: str) -> None:
         from pepper_task.video import annotated_camera
 
-        frame = self.robot.camera_frame("CameraBottom")
+        frame = observed_camera_frame(self.robot, "CameraBottom")
         if frame is not None:
             self.frames.append(annotated_camera(frame, self.trackers, f"t={t:5.1f}s {stage}"))
 

@@ -38,6 +38,7 @@ from py_trees.common import Status
 from behaviours import keys
 from behaviours.common import read
 from core.model import BASE_FRAME, CAMERA_FRAME
+from core.robot import observed_camera_frame, observed_joint_positions
 
 RECORDING_NAME = "recording.rrd"
 PARTIAL_NAME = "recording.partial.rrd"
@@ -138,7 +139,7 @@ class RerunLog:
     def _log_camera(self, t: float, stage: str) -> None:
         from pepper_task.video import annotated_camera
 
-        frame = self.setup.robot.camera_frame("CameraBottom")
+        frame = observed_camera_frame(self.setup.robot, "CameraBottom")
         if frame is None or frame.seq == self._seq:
             return
         self._seq = frame.seq
@@ -155,7 +156,7 @@ class RerunLog:
         wMb = np.array([[c, -s, 0, x], [s, c, 0, y], [0, 0, 1, 0], [0, 0, 0, 1]], dtype=float)
         rr.log("world/estimated/base", *_pose(rr, wMb, 0.15), recording=rec)
         robot = setup.robot
-        q = self.model.q_from(dict(zip(robot.joint_names(), robot.joint_positions())))
+        q = self.model.q_from(dict(zip(robot.joint_names(), observed_joint_positions(robot))))
         bMc = self.model.relative_pose(BASE_FRAME, CAMERA_FRAME, q)
         camera = "world/estimated/base/camera_bottom"
         rr.log(camera, *_pose(rr, bMc, 0.15), recording=rec)

@@ -464,6 +464,7 @@ class RealisticRobot:
         self._ae_target: dict[str, float] = {}
         self._ae_time: dict[str, float] = {}
         self._processed: dict[str, Any] = {}  # the newest delivered frame, processed
+        self._readings: dict[str, float] = {}  # each joint's last encoder reading
 
     # ------------------------------------------------------------------ pass-through
     @property
@@ -513,7 +514,19 @@ class RealisticRobot:
         p = self.profile
         if p.encoder_noise_rad > 0:
             q = q + p.encoder_noise_rad * self._rng.standard_normal(q.shape)
-        return quantise(q, p.encoder_bits)
+        q = quantise(q, p.encoder_bits)
+        self._readings.update(zip(self.inner.joint_names() if names is None else names, q))
+        return q
+
+    def observed_joint_positions(self) -> np.ndarray:
+        """Every joint's last encoder reading (a joint never read: its quantised true angle),
+        drawing no noise: for recordings, which must not change the mission
+        (:func:`core.robot.observed_joint_positions`)."""
+        names = self.inner.joint_names()
+        truth = quantise(
+            np.asarray(self.inner.joint_positions(), dtype=float), self.profile.encoder_bits
+        )
+        return np.array([self._readings.get(n, t) for n, t in zip(names, truth)])
 
     # ------------------------------------------------------------------ actuation
     def set_joint_velocities(self, velocities: Mapping[str, float]) -> None:
@@ -693,6 +706,12 @@ class RealisticRobot:
         out = self._expose(frame)
         self._processed[name] = out
         return out
+
+    def observed_camera_frame(self, name: str = "CameraBottom") -> CameraFrame | None:
+        """The newest colour frame the controller was given, or None, sampling nothing (no
+        frame put on the link, no drop drawn, no exposure): for recordings, which must not
+        change the mission (:func:`core.robot.observed_camera_frame`)."""
+        return self._processed.get(name)
 
     def depth_frame(self) -> DepthFrame | None:
         """Newest depth frame delivered over the link, with the depth models applied."""
