@@ -1,5 +1,5 @@
 """The pictures of a run (issue 16): ``mission.mp4`` (the third-person video) and, with
-``--rerun``, ``recording.rrd``; neither changes the mission."""
+``--rerun``, ``recording.rrd``; none of them, nor the camera GIF, changes the mission."""
 
 from __future__ import annotations
 
@@ -123,14 +123,20 @@ def test_rerun_recording_loads_back_with_camera_pose_and_status_entities(tmp_pat
     np.testing.assert_allclose(wMo_est[:3, 3], wMo[last][:3, 3], atol=0.05)
 
 
-def test_rerun_recording_is_off_by_default_and_does_not_change_the_ticks(tmp_path: Path) -> None:
+def test_recordings_are_off_by_default_and_do_not_change_the_ticks(tmp_path: Path) -> None:
+    """The camera GIF and Rerun read what the controller was given, drawing nothing: under
+    ``pepper`` a read of the robot puts a frame on the link and draws drops, exposure and
+    encoder noise from the episode's RNG (seed 6 parted at t = 1.3 s when they read it)."""
     pytest.importorskip("rerun")
-    config = load_config(None)
+    config = load_config(None)  # the pepper profile: drops, jitter, exposure, encoder noise
     a, b = tmp_path / "a", tmp_path / "b"
-    run_mission(config, 0, out=a, max_time=1.0, gif=False, video=False)
-    run_mission(config, 0, out=b, max_time=1.0, gif=False, video=False, rerun=True)
-    assert not (a / "recording.rrd").exists()
+    run_mission(config, 6, out=a, max_time=MAX_TIME, gif=False, video=False)
+    report = run_mission(config, 6, out=b, max_time=MAX_TIME, gif=True, video=False, rerun=True)
+    assert not (a / "recording.rrd").exists() and not (a / "camera.gif").exists()
+    assert report["recording"] == "recording.rrd"
     assert (b / "recording.rrd").stat().st_size > 10_000
+    assert (b / "camera.gif").stat().st_size > 1_000 and "gif_error" not in report
+    assert _last_tick_time(a) >= MAX_TIME - 0.05
     assert (a / "ticks.jsonl").read_bytes() == (b / "ticks.jsonl").read_bytes()
 
 
