@@ -64,6 +64,7 @@ def test_joint_velocity_realised_by_set_angles(world, robot) -> None:
     robot.advance()
     q0, target0 = robot.joint_positions(["RShoulderPitch"])[0], robot._target["RShoulderPitch"]
     sent0, late0 = robot._last_send, robot.overruns
+    sim0 = world.server["sim"].runtime.world.time  # [s] the simulated clock at sent0
     robot.set_joint_velocities({"RShoulderPitch": v})
     calls = _Recorder(robot.motion)
     robot.motion = calls
@@ -83,8 +84,11 @@ def test_joint_velocity_realised_by_set_angles(world, robot) -> None:
         # the target integrates v over the real time between the commands
         assert target - target0 == pytest.approx(v * (robot._last_send - sent0), rel=1e-9)
     moved = robot.joint_positions(["RShoulderPitch"])[0] - q0
-    # the joint trails its target by at most about a period
-    assert moved == pytest.approx(target - target0, abs=abs(v) * 2 * robot.control_dt)
+    # the target integrates the wall clock, the joint moves on the simulated one, which falls
+    # behind when the machine cannot keep real time (sim.naoqi_services.SimRuntime slips)
+    behind = max(0.0, (robot._last_send - sent0) - (world.server["sim"].runtime.world.time - sim0))
+    # the joint trails its target by at most about a period, and what the simulation lagged
+    assert moved == pytest.approx(target - target0, abs=abs(v) * (2 * robot.control_dt + behind))
     assert abs(moved) > 25 * abs(v) * robot.control_dt
     robot.stop()
     q_stop, held = robot.joint_positions(["RShoulderPitch"])[0], robot._target["RShoulderPitch"]
@@ -286,8 +290,10 @@ def test_mission_client_killed_mid_run_the_robot_stops(tmp_path: Path) -> None:
         t_kill = time.monotonic()
         client.wait(timeout=10)
         assert wait_until(lambda: not motion.moveIsActive(), timeout=1.0) < 0.5
-        wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=1.0)
-        assert time.monotonic() - t_kill < 1.0
+        # the base decelerates on the simulated clock, which slips behind the wall clock on a
+        # machine that cannot keep real time (SimRuntime.slip_s): 2 s of wall time for it
+        wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=2.0)
+        assert time.monotonic() - t_kill < 2.0
     finally:
         if watcher is not None:
             watcher.close()

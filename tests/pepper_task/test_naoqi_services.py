@@ -135,11 +135,18 @@ def test_set_angles_moves_at_fraction_of_max_speed_without_blocking(world) -> No
         motion.setAngles("RElbowYaw", q0, 1.5)
 
 
+def _near(got: object, want: tuple[float, ...], tol: float) -> bool:
+    return bool(np.allclose(np.asarray(got, dtype=float), want, rtol=0.0, atol=tol))
+
+
 def test_move_is_in_the_robot_frame_in_si_units_and_keeps_going(world) -> None:
     motion = world.service("ALMotion")
     x0, y0, yaw0 = motion.getRobotPosition(True)
     motion.move(0.2, 0.0, 0.0)  # 0.2 m/s forward
-    time.sleep(1.0)
+    # the base accelerates on the simulated clock, which slips behind the wall clock when the
+    # machine cannot keep real time: wait for the velocity, not for a wall-clock second
+    wait_until(lambda: _near(motion.getRobotVelocity(), (0.2, 0.0, 0.0), 0.02), timeout=3.0)
+    time.sleep(0.3)  # and it holds it
     vx, vy, wz = motion.getRobotVelocity()
     assert (vx, vy, wz) == pytest.approx((0.2, 0.0, 0.0), abs=0.02)
     assert motion.moveIsActive()
@@ -147,8 +154,10 @@ def test_move_is_in_the_robot_frame_in_si_units_and_keeps_going(world) -> None:
     heading = math.atan2(y1 - y0, x1 - x0)  # FRAME_ROBOT x is the robot's heading in the world
     assert math.remainder(heading - yaw0, 2 * math.pi) == pytest.approx(0.0, abs=0.05)
     motion.move(0.0, 0.1, 0.5)  # replaces the previous move: sideways and turning
-    time.sleep(0.8)
+    wait_until(lambda: _near(motion.getRobotVelocity(), (0.0, 0.1, 0.5), 0.03), timeout=3.0)
+    time.sleep(0.3)
     assert motion.getRobotVelocity() == pytest.approx([0.0, 0.1, 0.5], abs=0.03)
+    assert motion.moveIsActive()
     motion.stopMove()
     assert not motion.moveIsActive()
     wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=1e-3), timeout=2.0)
