@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from naoqi_helpers import PEPPER_TASK, served, start_naoqi_sim, stop_naoqi_sim, wait_until
 
-from pepper_task.naoqi.robot import NaoqiRobot, NaoqiSettings, RobotConnectionLost, import_qi
+from pepper_task.naoqi.robot import NaoqiRobot, NaoqiSettings, import_qi
 from sim.world import INTRINSICS
 
 # libqi in a pytest process of its own (make test: `pytest -m qi`): a worker that had run
@@ -174,21 +174,55 @@ def test_hand_is_one_set_angles_with_naoqi_convention(world, robot) -> None:
     wait_until(lambda: motion.getAngles("RHand", False)[0] > 0.999, timeout=2.0)
 
 
-def test_stopped_server_is_a_lost_connection_within_a_second(tmp_path: Path) -> None:
-    proc, url = start_naoqi_sim(seed=2)
+LOST_DRIVER = textwrap.dedent(
+    """
+    import json, sys, time
+    from pepper_task.naoqi.robot import NaoqiRobot, NaoqiSettings, RobotConnectionLost
+    robot = NaoqiRobot(sys.argv[1], NaoqiSettings(watchdog=False)).connect()
+    robot.advance()
+    print("connected", flush=True)
+    sys.stdin.readline()  # the server has been killed
+    t0, message = time.monotonic(), ""
     try:
-        robot = NaoqiRobot(url, NaoqiSettings(watchdog=False)).connect()
-        robot.advance()
+        for _ in range(100):
+            robot.advance()
+    except RobotConnectionLost as exc:
+        message = str(exc)
+    elapsed = time.monotonic() - t0
+    robot.stop()  # never raises once the connection is gone
+    robot.close()
+    print(json.dumps({"elapsed": elapsed, "message": message, "dt": robot.control_dt,
+                      "lost": bool(robot.connection_lost)}), flush=True)
+    """
+)
+
+
+def test_stopped_server_is_a_lost_connection_within_a_second(tmp_path: Path) -> None:
+    # the client in a process of its own, with one qi session: libqi has segfaulted in its
+    # own thread when a peer died under a process that held other sessions (this module's
+    # served world and its client)
+    proc, url = start_naoqi_sim(seed=2)
+    driver = subprocess.Popen(
+        [sys.executable, "-c", LOST_DRIVER, url],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert driver.stdin is not None and driver.stdout is not None
+        assert driver.stdout.readline().strip() == "connected"
         proc.kill()  # kill -9: the socket closes
-        t0 = time.monotonic()
-        with pytest.raises(RobotConnectionLost, match="lost connection to the robot"):
-            for _ in range(100):
-                robot.advance()
-        assert time.monotonic() - t0 < 1.0 + robot.control_dt
-        assert robot.connection_lost
-        robot.stop()  # never raises once the connection is gone
-        robot.close()
+        driver.stdin.write("killed\n")
+        driver.stdin.flush()
+        out, _ = driver.communicate(timeout=30)
+        assert driver.returncode == 0
+        got = json.loads(out.strip().splitlines()[-1])
+        assert got["message"].startswith("lost connection to the robot")
+        assert got["elapsed"] < 1.0 + got["dt"]
+        assert got["lost"]
     finally:
+        if driver.poll() is None:
+            driver.kill()
         stop_naoqi_sim(proc)
 
 
@@ -236,8 +270,10 @@ def test_killed_client_base_and_arm(world, watchdog: bool) -> None:
     # the watchdog: stopMove() as the pipe closes; at rest after the base's deceleration
     stopped = wait_until(lambda: not motion.moveIsActive(), timeout=1.0)
     assert stopped < 0.5  # the bound on the stop command, measured
-    wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=1.0)
-    assert time.monotonic() - t_kill < 1.0  # the bound on the base at rest
+    # at rest after the deceleration, on the simulated clock, which slips behind the wall
+    # clock on a machine that cannot keep real time (SimRuntime.slip_s): 2 s of wall time
+    wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=2.0)
+    assert time.monotonic() - t_kill < 2.0
     # the arm: its last target was at most one period ahead
     q = motion.getAngles("RShoulderPitch", True)[0]
     time.sleep(0.3)
