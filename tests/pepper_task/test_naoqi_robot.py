@@ -24,6 +24,11 @@ from sim.world import INTRINSICS
 # other tests segfaulted in libqi when a peer died, while these tests alone pass
 pytestmark = pytest.mark.qi
 
+#: [s] wall time for the base to come to rest after a stop: it decelerates on the simulated
+#: clock, which slips behind the wall clock on a machine that cannot keep real time
+#: (sim.naoqi_services.SimRuntime.slip_s)
+AT_REST_WITHIN_S = 2.0
+
 
 @pytest.fixture(scope="module")
 def world():
@@ -64,7 +69,8 @@ def test_joint_velocity_realised_by_set_angles(world, robot) -> None:
     robot.advance()
     q0, target0 = robot.joint_positions(["RShoulderPitch"])[0], robot._target["RShoulderPitch"]
     sent0, late0 = robot._last_send, robot.overruns
-    sim0 = world.server["sim"].runtime.world.time  # [s] the simulated clock at sent0
+    sim = world.server["sim"].runtime.world
+    sim0 = sim.time  # [s] the simulated clock at sent0
     robot.set_joint_velocities({"RShoulderPitch": v})
     calls = _Recorder(robot.motion)
     robot.motion = calls
@@ -86,7 +92,7 @@ def test_joint_velocity_realised_by_set_angles(world, robot) -> None:
     moved = robot.joint_positions(["RShoulderPitch"])[0] - q0
     # the target integrates the wall clock, the joint moves on the simulated one, which falls
     # behind when the machine cannot keep real time (sim.naoqi_services.SimRuntime slips)
-    behind = max(0.0, (robot._last_send - sent0) - (world.server["sim"].runtime.world.time - sim0))
+    behind = max(0.0, (robot._last_send - sent0) - (sim.time - sim0))
     # the joint trails its target by at most about a period, and what the simulation lagged
     assert moved == pytest.approx(target - target0, abs=abs(v) * (2 * robot.control_dt + behind))
     assert abs(moved) > 25 * abs(v) * robot.control_dt
@@ -270,10 +276,9 @@ def test_killed_client_base_and_arm(world, watchdog: bool) -> None:
     # the watchdog: stopMove() as the pipe closes; at rest after the base's deceleration
     stopped = wait_until(lambda: not motion.moveIsActive(), timeout=1.0)
     assert stopped < 0.5  # the bound on the stop command, measured
-    # at rest after the deceleration, on the simulated clock, which slips behind the wall
-    # clock on a machine that cannot keep real time (SimRuntime.slip_s): 2 s of wall time
-    wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=2.0)
-    assert time.monotonic() - t_kill < 2.0
+    rest = AT_REST_WITHIN_S
+    wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=rest)
+    assert time.monotonic() - t_kill < rest
     # the arm: its last target was at most one period ahead
     q = motion.getAngles("RShoulderPitch", True)[0]
     time.sleep(0.3)
@@ -326,10 +331,9 @@ def test_mission_client_killed_mid_run_the_robot_stops(tmp_path: Path) -> None:
         t_kill = time.monotonic()
         client.wait(timeout=10)
         assert wait_until(lambda: not motion.moveIsActive(), timeout=1.0) < 0.5
-        # the base decelerates on the simulated clock, which slips behind the wall clock on a
-        # machine that cannot keep real time (SimRuntime.slip_s): 2 s of wall time for it
-        wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=2.0)
-        assert time.monotonic() - t_kill < 2.0
+        rest = AT_REST_WITHIN_S
+        wait_until(lambda: np.allclose(motion.getRobotVelocity(), 0.0, atol=5e-3), timeout=rest)
+        assert time.monotonic() - t_kill < rest
     finally:
         if watcher is not None:
             watcher.close()
