@@ -263,10 +263,12 @@ class PhotometricAligner:
         x0, y0, x1, y1 = box
         h, w = y1 - y0, x1 - x0
         R, t = cMo[:3, :3], cMo[:3, 3]
-        us = np.arange(x0, x1, dtype=float)[None, :]  # (1, w) [px]
-        vs = np.arange(y0, y1, dtype=float)[:, None]  # (h, 1) [px]
-        xs = (us - K.u0) / K.px
-        ys = (vs - K.v0) / K.py
+        # per-pixel arrays in float32 (texel coordinates to ~1e-5 texel): half the memory
+        # traffic of float64, which is what the render's time is
+        us = np.arange(x0, x1, dtype=np.float32)[None, :]  # (1, w) [px]
+        vs = np.arange(y0, y1, dtype=np.float32)[:, None]  # (h, 1) [px]
+        xs = (us - np.float32(K.u0)) / np.float32(K.px)
+        ys = (vs - np.float32(K.v0)) / np.float32(K.py)
         ks = np.nonzero(self.model.face_cosines(cMo) > cfg.min_cos)[0]
         cX = self._corners[ks] @ R.T + t  # (F, 4, 3) face corners in the camera
         ks = ks[np.all(cX[..., 2] > 1e-3, axis=1)]
@@ -284,17 +286,19 @@ class PhotometricAligner:
         )
         inward = np.einsum("fij,fij->fi", nrm, q.mean(axis=1, keepdims=True) - q) < 0
         nrm[inward] = -nrm[inward]
-        n0 = nrm[..., 0][..., None, None]  # (F, 4, 1, 1)
-        n1 = nrm[..., 1][..., None, None]
-        d = n0 * (us - q[..., 0][..., None, None]) + n1 * (vs - q[..., 1][..., None, None])
-        ramps = np.clip(0.5 + d, 0.0, 1.0).astype(np.float32)  # (F, 4, h, w)
+        n0 = nrm[..., 0][..., None, None].astype(np.float32)  # (F, 4, 1, 1)
+        n1 = nrm[..., 1][..., None, None].astype(np.float32)
+        c_edge = (0.5 - (nrm * q).sum(-1))[..., None, None].astype(np.float32)
+        ramps = n0 * us + n1 * vs + c_edge  # (F, 4, h, w): 1/2 + signed distance [px]
+        np.clip(ramps, 0.0, 1.0, out=ramps)
         cov = ramps[:, 0] * ramps[:, 1] * ramps[:, 2] * ramps[:, 3]  # (F, h, w)
         # depth of each face's plane along the rays, Z = e_c / (n_c . (x, y, 1))
         nc = self._normal[ks] @ R.T  # (F, 3)
-        ec = (self._e[ks] + nc @ t)[:, None, None]
-        den = xs * nc[:, 0, None, None] + ys * nc[:, 1, None, None] + nc[:, 2, None, None]
+        ec = (self._e[ks] + nc @ t)[:, None, None].astype(np.float32)
+        nc32 = nc.astype(np.float32)
+        den = xs * nc32[:, 0, None, None] + ys * nc32[:, 1, None, None] + nc32[:, 2, None, None]
         with np.errstate(divide="ignore", invalid="ignore"):
-            Z = np.where(den < -1e-9, ec / den, -1.0)  # (F, h, w) [m], -1: misses its front
+            Z = np.where(den < -1e-9, ec / den, np.float32(-1.0))  # (F, h, w) [m], -1: misses
         hit = Z > 0
         cov[~hit] = 0.0
         keep = np.any(cov > 0, axis=(1, 2))
@@ -305,13 +309,14 @@ class PhotometricAligner:
             return _empty_render(x0, y0, h, w)
         # cell coordinates (s, t) [cells], then texels
         A = self._cell_axes[ks] @ R.T  # (F, 2, 3): R c / |c|^2 for s and t
-        c0 = self._cell_c0[ks] - A @ t  # (F, 2)
+        c0 = (self._cell_c0[ks] - A @ t).astype(np.float32)  # (F, 2)
+        A32 = A.astype(np.float32)
         g_st = (
-            xs * A[..., 0, None, None] + ys * A[..., 1, None, None] + A[..., 2, None, None]
+            xs * A32[..., 0, None, None] + ys * A32[..., 1, None, None] + A32[..., 2, None, None]
         )  # (F, 2, h, w)
         n = self._n
-        m_st = np.clip((Z[:, None] * g_st + c0[..., None, None]) * n - 0.5, -1.0, n)
-        m_st = m_st.astype(np.float32)  # (F, 2, h, w) texel coordinates
+        m_st = (Z[:, None] * g_st + c0[..., None, None]) * np.float32(n) - np.float32(0.5)
+        np.clip(m_st, -1.0, n, out=m_st)  # (F, 2, h, w) texel coordinates
         sig = self.texel_sigmas(cMo, K) if texel_sigma is None else texel_sigma
         layers = []
         for i, k in enumerate(ks.tolist()):
@@ -353,6 +358,7 @@ class PhotometricAligner:
         K: CameraIntrinsics,
     ) -> list:
         """Per face (grad_u c_k, grad_u T_k, Z_k) of the batched render (see :meth:`render`)."""
+        A, nc = A.astype(np.float32), nc.astype(np.float32)
         r0, r1, r2, r3 = ramps[:, 0], ramps[:, 1], ramps[:, 2], ramps[:, 3]
         r01, r12, r02 = r0 * r1, r1 * r2, r0 * r2
         others = np.stack([r12 * r3, r02 * r3, r01 * r3, r01 * r2], 1)  # (F, 4, h, w)
@@ -363,8 +369,8 @@ class PhotometricAligner:
         with np.errstate(divide="ignore", invalid="ignore"):
             inv2 = np.where(hit, ec / (den * den), 0.0)  # (F, h, w)
         n = self._n
-        gtu = np.zeros(Z.shape)
-        gtv = np.zeros(Z.shape)
+        gtu = np.zeros(Z.shape, np.float32)
+        gtv = np.zeros(Z.shape, np.float32)
         ncx, ncy = nc[:, 0, None, None], nc[:, 1, None, None]
         for a in (0, 1):  # s, then t
             cells = []
@@ -384,9 +390,9 @@ class PhotometricAligner:
             g = g_st[:, a]
             gtu += gcell * ((n / K.px) * inv2 * (ax * den - g * ncx))  # ds/du [texels/px]
             gtv += gcell * ((n / K.py) * inv2 * (ay * den - g * ncy))
-        Zh = np.where(hit, Z, 0.0)
+        Zh = np.where(hit, Z, np.float32(0.0))
         gc = np.stack([gcu, gcv], 1)  # (F, 2, h, w)
-        gt = np.stack([gtu, gtv], 1).astype(np.float32)
+        gt = np.stack([gtu, gtv], 1)
         self._grad_stacks = (gc, gt, Zh)
         return [((gc[i, 0], gc[i, 1]), (gt[i, 0], gt[i, 1]), Zh[i]) for i in range(len(ks))]
 
@@ -589,19 +595,20 @@ class PhotometricAligner:
         with ``grad_u [c (a T + b)] = (a T + b) grad c + a c grad T`` (:meth:`_gradients`);
         the blur is applied after the product (the flow varies over the blur support)."""
         h, w = rd.face.shape
-        xs = ((np.arange(rd.x0, rd.x0 + w) - K.u0) / K.px)[None, :]
-        ys = ((np.arange(rd.y0, rd.y0 + h) - K.v0) / K.py)[:, None]
+        xs = ((np.arange(rd.x0, rd.x0 + w) - K.u0) / K.px)[None, :].astype(np.float32)
+        ys = ((np.arange(rd.y0, rd.y0 + h) - K.v0) / K.py)[:, None].astype(np.float32)
         px, py = K.px, K.py
         ks = np.array(rd.faces)
         c, tex = rd.stacks["cov"], rd.stacks["tex"]
         gc, gt, Z = rd.stacks["gc"], rd.stacks["gt"], rd.stacks["Z"]
-        a_k, b_k = coef[2 * ks][:, None, None], coef[2 * ks + 1][:, None, None]
+        a_k = coef[2 * ks][:, None, None].astype(np.float32)
+        b_k = coef[2 * ks + 1][:, None, None].astype(np.float32)
         app = a_k * tex + b_k  # (F, h, w)
         ac = a_k * c
         gu = app * gc[:, 0] + ac * gt[:, 0]  # grad_u of each face's appearance
         gv = app * gc[:, 1] + ac * gt[:, 1]
         with np.errstate(divide="ignore"):
-            iz = np.where(Z > 0, 1.0 / np.where(Z > 0, Z, 1.0), 0.0)
+            iz = np.where(Z > 0, 1.0 / np.where(Z > 0, Z, np.float32(1.0)), np.float32(0.0))
         U, V = gu.sum(0), gv.sum(0)
         Ui, Vi = (gu * iz).sum(0), (gv * iz).sum(0)
         # -(gu L_u[0] + gv L_u[1]) summed over the faces,  L_u = diag(px, py) L_x (perception.vvs)

@@ -56,6 +56,10 @@ class PersonHandover:
         self._support_geoms = _subtree_geoms(m, int(m.body("table").id)) | frozenset(
             g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == 0
         )  # the table and the floor: a box resting on them is not in the gripper
+        self._is_hand = np.zeros(m.ngeom, bool)
+        self._is_hand[list(self._hand_geoms)] = True
+        self._is_support = np.zeros(m.ngeom, bool)
+        self._is_support[list(self._support_geoms)] = True
         self.taken_at: float | None = None
         self.taken_distance: float | None = None  # [m] from the person's axis when taken
         self.held_at: float | None = None  # [s] last time the box touched the right hand
@@ -76,18 +80,20 @@ class PersonHandover:
         return float(math.hypot(box[0] - person[0], box[1] - person[1]))
 
     def box_in_hand(self) -> bool:
-        """The box touches the right hand (palm, fingers, thumb) and not the table or floor."""
+        """The box touches the right hand (palm, fingers, thumb) and not the table or floor.
+
+        On the contact arrays at once (``data.contact.geom``): called before every physics
+        step, where a Python loop over ``data.contact[i]`` cost ~30 us (issue #17)."""
         d = self.world.data
-        touches_hand = False
-        for i in range(d.ncon):
-            g1, g2 = int(d.contact[i].geom1), int(d.contact[i].geom2)
-            if self._box_geom not in (g1, g2):
-                continue
-            other = g2 if g1 == self._box_geom else g1
-            if other in self._support_geoms:
-                return False
-            touches_hand = touches_hand or other in self._hand_geoms
-        return touches_hand
+        if d.ncon == 0:
+            return False
+        pairs = d.contact.geom  # (ncon, 2)
+        on_box = pairs == self._box_geom
+        rows = on_box.any(axis=1)
+        if not rows.any():
+            return False
+        other = np.where(on_box[rows, 0], pairs[rows, 1], pairs[rows, 0])
+        return bool(not self._is_support[other].any() and self._is_hand[other].any())
 
     def _pre_step(self, world: World) -> None:
         d = world.data

@@ -46,7 +46,9 @@ Every figure's source is named next to it; "estimate" says where it is ours.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import statistics
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -231,14 +233,41 @@ class RealismProfile:
 # ---------------------------------------------------------------------- pure image models
 
 
+NORMAL_LEVELS = 1 << 16  # standard normal values of the noise table (one uint16 draw each)
+
+
+@functools.cache
+def _normal_table() -> np.ndarray:
+    """(NORMAL_LEVELS,) float32 standard normal quantiles ``Phi^-1((i + 1/2) / N)``,
+    rescaled to unit variance (the table's tails end at 4.3 sigma).
+
+    A pixel's normal value is the table entry of a uniform 16-bit draw (inverse transform
+    sampling, quantised to 1/65536 in probability): numpy's ``standard_normal`` took 5.6 ms
+    for a 320x240 RGB frame on a 2-core machine, the draw and the lookup take 2.1 ms
+    (issue #17)."""
+    inv = statistics.NormalDist().inv_cdf
+    z = np.array([inv((i + 0.5) / NORMAL_LEVELS) for i in range(NORMAL_LEVELS)])
+    return (z / np.sqrt(np.mean(z * z))).astype(np.float32)
+
+
 def rgb_noise(image: np.ndarray, profile: RealismProfile, rng: np.random.Generator) -> np.ndarray:
-    """Shot + read noise: ``sigma^2 = read^2 + I / gain_e`` [DN^2], rounded to uint8."""
+    """Shot + read noise: ``sigma^2 = read^2 + I / gain_e`` [DN^2], rounded to uint8
+    (normal values from :func:`_normal_table`)."""
     img = image.astype(np.float32)
-    var = np.full(img.shape, profile.read_noise_dn**2, dtype=np.float32)
+    read2 = np.float32(profile.read_noise_dn**2)
+    # in place: sd = sqrt(I / gain + read^2), then I + z sd
     if profile.shot_gain_e_per_dn > 0:
-        var += img / profile.shot_gain_e_per_dn
-    noisy = img + rng.standard_normal(img.shape, dtype=np.float32) * np.sqrt(var)
-    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+        sd = img / np.float32(profile.shot_gain_e_per_dn)
+        sd += read2
+    else:
+        sd = np.full(img.shape, read2, dtype=np.float32)
+    np.sqrt(sd, out=sd)
+    noisy = np.take(_normal_table(), rng.integers(0, NORMAL_LEVELS, img.shape, dtype=np.uint16))
+    noisy *= sd
+    noisy += img
+    np.rint(noisy, out=noisy)
+    np.clip(noisy, 0, 255, out=noisy)
+    return noisy.astype(np.uint8)
 
 
 def degrade_still(image: np.ndarray, profile: RealismProfile, seed: int, index: int) -> np.ndarray:

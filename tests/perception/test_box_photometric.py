@@ -183,7 +183,8 @@ def test_render_depth_matches_projection(model: BoxModel) -> None:
     for k in np.unique(rd.face[rd.face >= 0]):
         f = model.faces[k]
         sel = rd.face[vy, vx] == k
-        np.testing.assert_allclose(oX[sel] @ f.normal, f.normal @ f.centre, atol=1e-9)
+        # the render works in float32: depths to ~1e-8 m
+        np.testing.assert_allclose(oX[sel] @ f.normal, f.normal @ f.centre, atol=1e-7)
 
 
 def test_head_on_face_yaw_on_a_mujoco_render(model: BoxModel, scene: BoxScene) -> None:

@@ -19,12 +19,18 @@ def bw() -> BoxWorld:
 
 
 @pytest.fixture(scope="module")
-def run_sequence(bw: BoxWorld) -> tuple[list, list[BoxObservation]]:
-    tracker = BoxTracker(bw.box_model)
-    frames, obs = [], []
-    for f in world_sequence(bw, 96, seed=3):
-        frames.append(f)
-        obs.append(tracker.track(f.image, bw.K, f.stamp))
+def run_sequence() -> tuple[list, list[BoxObservation]]:
+    # a world of its own: the module's ``bw`` is moved by the tests that use it, and the
+    # sequence must start where world_sequence puts the robot whichever test ran first
+    w = BoxWorld(seed=0)
+    try:
+        tracker = BoxTracker(w.box_model)
+        frames, obs = [], []
+        for f in world_sequence(w, 96, seed=3):
+            frames.append(f)
+            obs.append(tracker.track(f.image, w.K, f.stamp))
+    finally:
+        w.close()
     return frames, obs
 
 
