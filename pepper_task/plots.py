@@ -12,6 +12,10 @@ every figure once more to measure its labels: that was a third of the plots' tim
 from __future__ import annotations
 
 import math
+import multiprocessing
+import signal
+from dataclasses import dataclass
+from multiprocessing.connection import Connection
 from pathlib import Path
 from typing import Any
 
@@ -33,18 +37,121 @@ MISSION_MARGINS = {"left": 0.17, "right": 0.97, "top": 0.9, "bottom": 0.17}
 DPI = 80
 
 
-def write_plots(out: Path, recorder: Any) -> list[str]:
+DRAW_TIMEOUT = 120.0  # [s] for the plot worker to draw a run's figures
+
+
+@dataclass(frozen=True)
+class PlotData:
+    """What the plots read of a :class:`pepper_task.recorder.Recorder` (picklable)."""
+
+    series: dict[str, list[float]]  # "t" [s] and the task errors per tick
+    series_stage: list[str]  # the stage per tick
+    qdot: list[np.ndarray]  # measured joint velocities per tick [rad/s]
+    vbase: list[np.ndarray]  # measured base twist per tick [m/s, m/s, rad/s]
+    joint_names: list[str]  # of the qdot columns
+
+    @classmethod
+    def of(cls, recorder: Any) -> PlotData:
+        return cls(
+            {k: list(v) for k, v in recorder.series.items()},
+            list(recorder.series_stage),
+            list(recorder.qdot),
+            list(recorder.vbase),
+            list(recorder.robot.joint_names()),
+        )
+
+
+def _plot_worker(conn: Connection) -> None:
+    """The plot process: matplotlib imported while the mission runs, then one request
+    ``(out, PlotData)`` answered with ``("ok", written)`` or ``("error", message)``."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run ends itself on Ctrl-C
+    import matplotlib.backends.backend_agg
+    import matplotlib.figure  # noqa: F401
+
+    try:
+        msg = conn.recv()
+    except (EOFError, OSError):
+        return
+    if msg is None:
+        return
+    out, data = msg
+    try:
+        reply: tuple[str, Any] = ("ok", write_plots(Path(out), data))
+    except Exception as exc:
+        reply = ("error", f"{type(exc).__name__}: {exc}")
+    try:
+        conn.send(reply)
+    except (BrokenPipeError, EOFError, OSError):
+        pass
+
+
+class PlotWorker:
+    """The run's plots drawn by a process of its own, spawned when the run starts: importing
+    matplotlib (~1.5 s of CPU) then overlaps the mission on the machine's other core, and
+    only the drawing is left at the end (issue #17). :meth:`draw` falls back to drawing
+    here when the worker cannot (it died, or never started)."""
+
+    def __init__(self) -> None:
+        self._conn: Connection | None = None
+        self._proc: Any = None
+        try:
+            ctx = multiprocessing.get_context("spawn")  # no fork of a process holding GL
+            parent, child = ctx.Pipe()
+            self._proc = ctx.Process(
+                target=_plot_worker, args=(child,), name="pepper-task-plots", daemon=True
+            )
+            self._proc.start()
+            child.close()
+            self._conn = parent
+        except Exception:  # no worker: draw() draws in this process
+            self._conn = self._proc = None
+
+    def draw(self, out: Path, data: PlotData) -> list[str]:
+        """Write the plots into ``out`` (:func:`write_plots`); the file names."""
+        conn = self._conn
+        if conn is not None:
+            try:
+                conn.send((str(out), data))
+                if conn.poll(DRAW_TIMEOUT):
+                    status, value = conn.recv()
+                    if status == "ok":
+                        return value
+                    raise RuntimeError(value)
+            except (BrokenPipeError, EOFError, OSError):
+                pass  # the worker is gone: draw here
+            finally:
+                self.close()
+        return write_plots(out, data)
+
+    def close(self) -> None:
+        """End the worker (idempotent)."""
+        conn, proc = self._conn, self._proc
+        self._conn = self._proc = None
+        if conn is not None:
+            try:
+                conn.send(None)
+            except (BrokenPipeError, EOFError, OSError):
+                pass
+            conn.close()
+        if proc is not None:
+            proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+
+
+def write_plots(out: Path, data: PlotData) -> list[str]:
     """Write ``plot_<stage>.png`` for each servo stage that ran and ``plot_mission.png``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    t = np.asarray(recorder.series["t"])
+    t = np.asarray(data.series["t"])
     if t.size == 0:
         return []
-    stage = np.asarray(recorder.series_stage)
-    qdot = np.asarray(recorder.qdot)
-    vbase = np.asarray(recorder.vbase)
-    names = list(recorder.robot.joint_names())
+    stage = np.asarray(data.series_stage)
+    qdot = np.asarray(data.qdot)
+    vbase = np.asarray(data.vbase)
+    names = list(data.joint_names)
     arm_idx = [names.index(j) for j in ARM if j in names]
     written = []
     for label, (prefix, title) in SERVO_STAGES.items():
@@ -56,8 +163,8 @@ def write_plots(out: Path, recorder: Any) -> list[str]:
         ax = fig.subplots(3, 1, sharex=True)
         fig.subplots_adjust(**MARGINS)
         ts = t[sel]
-        et = np.asarray(recorder.series[f"{prefix}_t"])[sel] * 1000.0
-        er = np.degrees(np.asarray(recorder.series[f"{prefix}_r"])[sel])
+        et = np.asarray(data.series[f"{prefix}_t"])[sel] * 1000.0
+        er = np.degrees(np.asarray(data.series[f"{prefix}_r"])[sel])
         ax[0].plot(ts, et, label="|t| [mm]")
         ax0b = ax[0].twinx()
         ax0b.plot(ts, er, color="tab:red", label="theta [deg]")

@@ -344,6 +344,27 @@ def _robot_setup(config: Config, seed: int, opts: RunOptions) -> MissionSetup:
 
 def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) -> dict[str, Any]:
     wall0 = time.perf_counter()
+    plotter = None
+    if write:
+        from pepper_task.plots import PlotWorker
+
+        plotter = PlotWorker()  # imports matplotlib on the other core while the mission runs
+    try:
+        return _run_with(config, seed, opts, out, write, wall0, plotter)
+    finally:
+        if plotter is not None:
+            plotter.close()
+
+
+def _run_with(
+    config: Config,
+    seed: int,
+    opts: RunOptions,
+    out: Path,
+    write: bool,
+    wall0: float,
+    plotter: Any,
+) -> dict[str, Any]:
     if opts.robot is not None:
         setup = _robot_setup(config, seed, opts)
     else:
@@ -394,7 +415,7 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
         report["plots_error"] = "not drawn: the connection to the robot was lost"
         (out / "report.json").write_text(json.dumps(report, indent=2))
     elif write:
-        _write_outputs(out, report, recorder, wall0, finishers)
+        _write_outputs(out, report, recorder, wall0, finishers, plotter)
     return report
 
 
@@ -431,14 +452,16 @@ def _write_outputs(
     recorder: Recorder,
     wall0: float,
     finishers: list[Callable[[], dict[str, Any]]],
+    plotter: Any,
 ) -> None:
     """``report.json`` first, so that a failing plot, GIF, video or recording never loses it;
-    then those, and the report again with them."""
-    from pepper_task.plots import write_plots
+    then those, and the report again with them (the plots by ``plotter``, a
+    :class:`pepper_task.plots.PlotWorker`)."""
+    from pepper_task.plots import PlotData
 
     (out / "report.json").write_text(json.dumps(report, indent=2))
     try:
-        report["plots"] = write_plots(out, recorder)
+        report["plots"] = plotter.draw(out, PlotData.of(recorder))
     except Exception as exc:
         report["plots_error"] = str(exc)
     if recorder.frames:
