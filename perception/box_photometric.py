@@ -140,6 +140,29 @@ def _empty_render(x0: int, y0: int, h: int, w: int) -> _Render:
     return _Render(x0, y0, np.full((h, w), -1, np.int8), np.zeros((h, w)), [], [], [], [])
 
 
+def _edge_ramps(
+    q: np.ndarray, us: np.ndarray, vs: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(nrm (F, 4, 2), ramps (F, 4, h, w), cov (F, h, w)) of the projected quadrilaterals
+    ``q`` (F, 4, 2) [px] over the pixel columns ``us`` (1, w) and rows ``vs`` (h, 1): the
+    unit inward normals of the edge lines, ``clip(1/2 + d_i, 0, 1)`` of each pixel's signed
+    distance d_i to edge i, and their product, the face's coverage (see ``render``)."""
+    e = np.roll(q, -1, axis=1) - q  # (F, 4, 2)
+    nrm = (
+        np.stack([-e[..., 1], e[..., 0]], -1)
+        / np.maximum(np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2), 1e-9)[..., None]
+    )
+    inward = np.einsum("fij,fij->fi", nrm, q.mean(axis=1, keepdims=True) - q) < 0
+    nrm[inward] = -nrm[inward]
+    n0 = nrm[..., 0][..., None, None].astype(np.float32)  # (F, 4, 1, 1)
+    n1 = nrm[..., 1][..., None, None].astype(np.float32)
+    c_edge = (0.5 - (nrm * q).sum(-1))[..., None, None].astype(np.float32)
+    ramps = n0 * us + n1 * vs + c_edge  # (F, 4, h, w): 1/2 + signed distance [px]
+    np.clip(ramps, 0.0, 1.0, out=ramps)
+    cov = ramps[:, 0] * ramps[:, 1] * ramps[:, 2] * ramps[:, 3]
+    return nrm, ramps, cov
+
+
 class PhotometricAligner:
     """Refines box poses against the textured model (see the module docstring)."""
 
@@ -259,7 +282,6 @@ class PhotometricAligner:
         (per face [texels]) fixes the texture pre-filter (default: :meth:`texel_sigmas` at
         ``cMo``); :meth:`refine` holds it during an alignment so that the model is a smooth
         function of the pose (the quantised pre-filter would jump)."""
-        cfg = self.config
         x0, y0, x1, y1 = box
         h, w = y1 - y0, x1 - x0
         R, t = cMo[:3, :3], cMo[:3, 3]
@@ -269,36 +291,11 @@ class PhotometricAligner:
         vs = np.arange(y0, y1, dtype=np.float32)[:, None]  # (h, 1) [px]
         xs = (us - np.float32(K.u0)) / np.float32(K.px)
         ys = (vs - np.float32(K.v0)) / np.float32(K.py)
-        ks = np.nonzero(self.model.face_cosines(cMo) > cfg.min_cos)[0]
-        cX = self._corners[ks] @ R.T + t  # (F, 4, 3) face corners in the camera
-        ks = ks[np.all(cX[..., 2] > 1e-3, axis=1)]
-        cX = self._corners[ks] @ R.T + t
+        ks, q = self._projected_faces(cMo, K)
         if len(ks) == 0:
             return _empty_render(x0, y0, h, w)
-        q = np.stack(
-            [K.px * cX[..., 0] / cX[..., 2] + K.u0, K.py * cX[..., 1] / cX[..., 2] + K.v0], -1
-        )
-        # edge lines n_i . u = c_i of each projected quadrilateral, unit n_i pointing inwards
-        e = np.roll(q, -1, axis=1) - q  # (F, 4, 2)
-        nrm = (
-            np.stack([-e[..., 1], e[..., 0]], -1)
-            / np.maximum(np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2), 1e-9)[..., None]
-        )
-        inward = np.einsum("fij,fij->fi", nrm, q.mean(axis=1, keepdims=True) - q) < 0
-        nrm[inward] = -nrm[inward]
-        n0 = nrm[..., 0][..., None, None].astype(np.float32)  # (F, 4, 1, 1)
-        n1 = nrm[..., 1][..., None, None].astype(np.float32)
-        c_edge = (0.5 - (nrm * q).sum(-1))[..., None, None].astype(np.float32)
-        ramps = n0 * us + n1 * vs + c_edge  # (F, 4, h, w): 1/2 + signed distance [px]
-        np.clip(ramps, 0.0, 1.0, out=ramps)
-        cov = ramps[:, 0] * ramps[:, 1] * ramps[:, 2] * ramps[:, 3]  # (F, h, w)
-        # depth of each face's plane along the rays, Z = e_c / (n_c . (x, y, 1))
-        nc = self._normal[ks] @ R.T  # (F, 3)
-        ec = (self._e[ks] + nc @ t)[:, None, None].astype(np.float32)
-        nc32 = nc.astype(np.float32)
-        den = xs * nc32[:, 0, None, None] + ys * nc32[:, 1, None, None] + nc32[:, 2, None, None]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            Z = np.where(den < -1e-9, ec / den, np.float32(-1.0))  # (F, h, w) [m], -1: misses
+        nrm, ramps, cov = _edge_ramps(q, us, vs)
+        nc, ec, den, Z = self._plane_depths(ks, R, t, xs, ys)
         hit = Z > 0
         cov[~hit] = 0.0
         keep = np.any(cov > 0, axis=(1, 2))
@@ -307,25 +304,20 @@ class PhotometricAligner:
             ec, nc = ec[keep], nc[keep]
         if len(ks) == 0:
             return _empty_render(x0, y0, h, w)
-        # cell coordinates (s, t) [cells], then texels
-        A = self._cell_axes[ks] @ R.T  # (F, 2, 3): R c / |c|^2 for s and t
-        c0 = (self._cell_c0[ks] - A @ t).astype(np.float32)  # (F, 2)
-        A32 = A.astype(np.float32)
-        g_st = (
-            xs * A32[..., 0, None, None] + ys * A32[..., 1, None, None] + A32[..., 2, None, None]
-        )  # (F, 2, h, w)
-        n = self._n
-        m_st = (Z[:, None] * g_st + c0[..., None, None]) * np.float32(n) - np.float32(0.5)
-        np.clip(m_st, -1.0, n, out=m_st)  # (F, 2, h, w) texel coordinates
+        A, g_st, m_st = self._texel_coordinates(ks, R, t, xs, ys, Z)
         sig = self.texel_sigmas(cMo, K) if texel_sigma is None else texel_sigma
-        layers = []
-        for i, k in enumerate(ks.tolist()):
-            cell = self._cell(k, float(sig[k]))
-            val = cv2.remap(
-                cell, m_st[i, 0], m_st[i, 1], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
-            )
-            layers.append(val)
-        tex = np.stack(layers)
+        tex = np.stack(
+            [
+                cv2.remap(
+                    self._cell(k, float(sig[k])),
+                    m_st[i, 0],
+                    m_st[i, 1],
+                    cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_REPLICATE,
+                )
+                for i, k in enumerate(ks.tolist())
+            ]
+        )
         tex[cov <= 0] = 0.0
         grads: list = []
         if gradients:
@@ -340,6 +332,57 @@ class PhotometricAligner:
         if gradients:
             stacks.update(zip(("gc", "gt", "Z"), self._grad_stacks))
         return _Render(x0, y0, face, depth, ks.tolist(), list(cov), list(tex), grads, stacks)
+
+    def _projected_faces(
+        self, cMo: np.ndarray, K: CameraIntrinsics
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(ks, q): the faces facing the camera more than ``min_cos`` with every corner in
+        front of it, and their corners in the image (F, 4, 2) [px]."""
+        R, t = cMo[:3, :3], cMo[:3, 3]
+        ks = np.nonzero(self.model.face_cosines(cMo) > self.config.min_cos)[0]
+        cX = self._corners[ks] @ R.T + t  # (F, 4, 3) face corners in the camera
+        ks = ks[np.all(cX[..., 2] > 1e-3, axis=1)]
+        cX = self._corners[ks] @ R.T + t
+        q = np.stack(
+            [K.px * cX[..., 0] / cX[..., 2] + K.u0, K.py * cX[..., 1] / cX[..., 2] + K.v0], -1
+        )
+        return ks, q
+
+    def _plane_depths(
+        self, ks: np.ndarray, R: np.ndarray, t: np.ndarray, xs: np.ndarray, ys: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(n_c (F, 3), e_c (F, 1, 1), den, Z (F, h, w)): each face plane's depth along the
+        rays, ``Z = e_c / den``, ``den = n_c . (x, y, 1)``; -1 where a ray misses its front."""
+        nc = self._normal[ks] @ R.T  # (F, 3)
+        ec = (self._e[ks] + nc @ t)[:, None, None].astype(np.float32)
+        nc32 = nc.astype(np.float32)
+        den = xs * nc32[:, 0, None, None] + ys * nc32[:, 1, None, None] + nc32[:, 2, None, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            Z = np.where(den < -1e-9, ec / den, np.float32(-1.0))  # (F, h, w) [m]
+        return nc, ec, den, Z
+
+    def _texel_coordinates(
+        self,
+        ks: np.ndarray,
+        R: np.ndarray,
+        t: np.ndarray,
+        xs: np.ndarray,
+        ys: np.ndarray,
+        Z: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(A (F, 2, 3), g_st (F, 2, h, w), m_st (F, 2, h, w)): the cell axes in the camera
+        ``R c / |c|^2``, ``g = A . (x, y, 1)`` and the texel coordinates of each pixel's face
+        point, ``(Z g + s_0) n - 1/2`` clipped to the cell (cells of n texels)."""
+        A = self._cell_axes[ks] @ R.T  # (F, 2, 3): R c / |c|^2 for s and t
+        c0 = (self._cell_c0[ks] - A @ t).astype(np.float32)  # (F, 2)
+        A32 = A.astype(np.float32)
+        g_st = (
+            xs * A32[..., 0, None, None] + ys * A32[..., 1, None, None] + A32[..., 2, None, None]
+        )  # (F, 2, h, w)
+        n = self._n
+        m_st = (Z[:, None] * g_st + c0[..., None, None]) * np.float32(n) - np.float32(0.5)
+        np.clip(m_st, -1.0, n, out=m_st)
+        return A, g_st, m_st
 
     def _gradients(
         self,
