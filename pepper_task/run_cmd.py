@@ -369,11 +369,11 @@ def _run_with(
         setup = _robot_setup(config, seed, opts)
     else:
         setup = build_setup(config, seed, opts.method, opts.perception, opts.world_overrides)
+    finish_tree = None
     if write:
-        from pepper_task.tree_cmd import GRAPHVIZ_MISSING, write_tree_files
+        from pepper_task.tree_cmd import start_tree_files
 
-        if "svg" not in write_tree_files(setup.root, out):
-            print(f"pepper-task run: {GRAPHVIZ_MISSING}", file=sys.stderr)
+        finish_tree = start_tree_files(setup.root, out)  # graphviz beside the mission
     recorder = Recorder(out, setup.robot, setup.mission, opts.quiet, opts.gif and write)
     grasp_watch = GraspWatch()
 
@@ -394,6 +394,10 @@ def _run_with(
         outcome, failure = _tick_until_done(setup, config, opts, hook, out, write)
     finally:
         recorder.close()
+        if finish_tree is not None and "svg" not in finish_tree():
+            from pepper_task.tree_cmd import GRAPHVIZ_MISSING
+
+            print(f"pepper-task run: {GRAPHVIZ_MISSING}", file=sys.stderr)
         if viewer is not None:
             viewer.close()
         if setup.world is None:

@@ -13,6 +13,7 @@ import argparse
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import py_trees
@@ -47,17 +48,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def write_tree_files(root: py_trees.behaviour.Behaviour, out: Path) -> dict[str, Path]:
     """Write ``tree.txt`` and ``tree.dot`` (and ``tree.svg``/``tree.png`` when graphviz's
     ``dot`` is installed) into ``out``; returns them by extension."""
+    return start_tree_files(root, out)()
+
+
+def start_tree_files(
+    root: py_trees.behaviour.Behaviour, out: Path
+) -> Callable[[], dict[str, Path]]:
+    """:func:`write_tree_files` with graphviz running in the background: ``tree.txt`` and
+    ``tree.dot`` are written now, ``dot`` is started for the svg and the png, and the
+    returned function waits for it and returns the files by extension (``pepper-task run``
+    lets ``dot``, ~1 s of CPU, run beside the mission)."""
     written = {"txt": out / f"{NAME}.txt", "dot": out / f"{NAME}.dot"}
     text = py_trees.display.ascii_tree(root, show_status=False)
     written["txt"].write_text(text.rstrip("\n") + "\n", encoding="utf-8")
     written["dot"].write_text(py_trees.display.dot_tree(root).to_string(), encoding="utf-8")
+    procs: dict[str, tuple[subprocess.Popen, Path]] = {}
     if shutil.which("dot") is not None:
         for ext in ("svg", "png"):
             path = out / f"{NAME}.{ext}"
             cmd = ["dot", f"-T{ext}", str(written["dot"]), "-o", str(path)]
-            if subprocess.run(cmd, check=False, capture_output=True).returncode == 0:
+            try:
+                procs[ext] = (
+                    subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
+                    path,
+                )
+            except OSError:
+                continue
+
+    def finish() -> dict[str, Path]:
+        for ext, (proc, path) in procs.items():
+            if proc.wait() == 0:
                 written[ext] = path
-    return written
+        procs.clear()
+        return written
+
+    return finish
 
 
 GRAPHVIZ_MISSING = (
