@@ -252,35 +252,49 @@ def _cull_out_of_view(
     for k in np.flatnonzero(~seen):
         geoms[slots[k]].type = _NONE
     corners = [fwd * near + right * u + up * v for u in (left, rgt) for v in (bottom, top)]
-    hidden = floor is not None and _floor_fills_view(pos, corners, near, data.geom_xpos[floor][2])
+    hidden = floor is not None and _floor_fills_view(
+        pos, corners, near, data.geom_xpos[floor], model.geom_size[floor, :2]
+    )
     scene.flags[_SKYBOX] = not hidden
 
 
-def _floor_fills_view(pos: np.ndarray, corners: list[np.ndarray], near: float, z0: float) -> bool:
+def _floor_fills_view(
+    pos: np.ndarray, corners: list[np.ndarray], near: float, centre: np.ndarray, half: np.ndarray
+) -> bool:
     """True when every corner ray ``pos + s * corner`` of the frustum (``corners`` at the
-    near plane, distance ``near`` along the view) hits the floor plane z = ``z0`` within
-    :data:`SKY_HIDDEN_WITHIN` [m] of the camera, in depth and horizontally. Every ray
-    between them then hits it inside the corners' quadrilateral (a central projection maps
-    the frustum's section onto it), well inside the far plane (40 m) and the floor's drawn
-    extent (an infinite plane's ~42 m around the camera; a finite floor's 40 m or more from
-    its centre, where the robot stays within 20 m): the floor hides the whole sky.
+    near plane, distance ``near`` along the view) hits the floor plane z = ``centre[2]``
+    within :data:`SKY_HIDDEN_WITHIN` [m] of the camera in depth, and inside the floor: within
+    its half extents ``half`` (x, y) [m] of its ``centre``, or within SKY_HIDDEN_WITHIN
+    horizontally of the camera for an infinite plane (``half`` <= 0, drawn ~42 m around the
+    camera). Every ray between them then hits the floor inside the corners' quadrilateral (a
+    central projection maps the frustum's section onto it), which the floor's rectangle
+    contains (it is convex), well inside the far plane (40 m): the floor hides the whole sky.
     """
-    height = pos[2] - z0
+    height = pos[2] - centre[2]
     if height <= 0:
         return False
+    infinite = bool(np.all(half <= 0))
     for ray in corners:
         if ray[2] >= 0:
             return False
         s = height / -ray[2]
-        if s * near > SKY_HIDDEN_WITHIN or s * math.hypot(ray[0], ray[1]) > SKY_HIDDEN_WITHIN:
+        if s * near > SKY_HIDDEN_WITHIN:
+            return False
+        if infinite:
+            if s * math.hypot(ray[0], ray[1]) > SKY_HIDDEN_WITHIN:
+                return False
+        elif (
+            abs(pos[0] + s * ray[0] - centre[0]) > half[0]
+            or abs(pos[1] + s * ray[1] - centre[1]) > half[1]
+        ):
             return False
     return True
 
 
 def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None:
-    """The id of the opaque, upward floor plane, infinite or at least 40 m in every
-    direction from its centre, that ``option`` shows (it hides the skybox when it fills a
-    view), or None."""
+    """The id of the opaque, upward floor plane that ``option`` shows (it hides the skybox
+    when it fills a view): infinite, or finite with its axes along the world's (the extent
+    check of :func:`_floor_fills_view`); or None."""
     m = model
     try:
         g = m.geom("floor").id
@@ -291,13 +305,13 @@ def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None
     frame = np.zeros(9)
     mujoco.mju_quat2Mat(frame, m.geom_quat[g])
     upward = m.geom_bodyid[g] == 0 and np.allclose(frame[[2, 5, 8]], [0.0, 0.0, 1.0])
-    # infinite, or so large that a camera within SKY_HIDDEN_WITHIN of its centre sees its
-    # edge only beyond _floor_fills_view's reach (the scene's is 80 x 80 m)
+    # infinite, or finite (a plane's size: half extents > 0): _floor_fills_view checks that a
+    # view's corner rays all land on it
     half = m.geom_size[g, :2]
-    covers = bool(np.all(half <= 0) or np.all(half >= 2.0 * SKY_HIDDEN_WITHIN))
-    infinite = m.geom_type[g] == _PLANE and covers
+    aligned = np.allclose(frame, np.eye(3).ravel())
+    plane = m.geom_type[g] == _PLANE and bool(np.all(half <= 0) or (np.all(half > 0) and aligned))
     shown = bool(option.geomgroup[m.geom_group[g]])
-    return g if infinite and alpha >= 1.0 and upward and shown else None
+    return g if plane and alpha >= 1.0 and upward and shown else None
 
 
 @dataclass(frozen=True)

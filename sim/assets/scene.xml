@@ -55,12 +55,15 @@
            directional="false" castshadow="false"/>
     <light name="fill" pos="-1.5 1.5 2.5" dir="0.5 -0.5 -1" diffuse="0.35 0.35 0.35" specular="0 0 0"
            castshadow="false"/>
-    <!-- 80 x 80 m, drawn in 0.4 m cells (a plane collides as an infinite one whatever its size).
-         An infinite plane is drawn as 200 x 200 cells around the camera whatever its spacing:
-         with llvmpipe 4.2-4.9 ms per 320x240 frame against 2.6-2.9 ms for this one, the same
-         pixels within 0.2-1.0 DN on the bottom camera (no horizon haze: that MuJoCo draws only
-         for infinite planes) -->
-    <geom name="floor" class="world" type="plane" size="40 40 0.4" material="floor"/>
+    <!-- 40 x 40 m, drawn in 0.4 m cells (a plane collides as an infinite one whatever its size;
+         MuJoCo draws at most 200 x 200 cells, the per-vertex lighting wants them small). An
+         infinite plane is drawn as 200 x 200 cells around the camera whatever its spacing, and
+         so was the 80 x 80 m floor before: 100 x 100 cells cost the bottom camera 6.5 ms a
+         320x240 frame against 17 ms on a loaded 2-core machine (llvmpipe transforms every
+         vertex of the plane, seen or not), with the same pixels within 1 DN where the floor was
+         (issue #17). The walks stay within 9 m of the centre (sim/person.py), the sky shows
+         beyond 20 m, near the horizon of the top camera -->
+    <geom name="floor" class="world" type="plane" size="20 20 0.4" material="floor"/>
 
     <!-- table: 0.80 (x) x 1.60 (y) m top, 0.04 m thick, top surface at z = 0.70 m; legs at the
          corners (5 cm in). 1.60 m wide so that the base (0.22 m radius), standing where it grasps

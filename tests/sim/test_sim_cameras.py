@@ -233,3 +233,42 @@ def test_culled_frames_equal_full_ones_pixel_for_pixel(monkeypatch):
                 sky_skipped += not scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
     assert np.mean(culled) > 30  # of ~60 geoms
     assert sky_skipped > frames / 2
+
+
+def test_the_sky_is_drawn_where_the_view_reaches_past_the_floor_edge(monkeypatch):
+    """The floor is finite (sim/assets/scene.xml: 40 x 40 m): with the robot near its edge,
+    looking out, the bottom camera's upper corner rays land beyond it, so the sky is drawn
+    (and the frame equals the full render); looking back in, they land on it and the sky is
+    skipped, the frame again equal to the full render."""
+    import mujoco
+
+    import sim.world as sw
+
+    world = World(WorldConfig(seed=3, person="static"))
+    robot = SimRobot(world)
+    half = float(world.model.geom_size[world.model.geom("floor").id, 0])
+    cull = sw._cull_out_of_view
+
+    def full(scene, model, data, floor, aspect):
+        scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1
+
+    skipped = {}
+    for label, yaw in (("yaw 0", 0.0), ("yaw pi", np.pi)):
+        robot.teleport({"base_x": half - 1.0, "base_y": 0.0, "base_yaw": yaw, "HeadPitch": 0.3})
+        for _ in range(3):  # a frame exposed in this pose (15 fps, 0.05 s a period)
+            world.step_control()
+        stream = world.streams["CameraBottom"]
+        snap = stream.snapshots[-1]
+        monkeypatch.setattr(sw, "_cull_out_of_view", full)
+        world._render_snapshot(stream, snap)
+        want = world._render_snapshot(stream, snap)
+        monkeypatch.setattr(sw, "_cull_out_of_view", cull)
+        got = world._render_snapshot(stream, snap)
+        np.testing.assert_array_equal(got, want, err_msg=label)
+        scene = world._renderer.scene((320, 240, False))
+        cam = world.model.camera("CameraBottom").id
+        pos, fwd = world.data.cam_xpos[cam], -world.data.cam_xmat[cam].reshape(3, 3)[:, 2]
+        outwards = "out" if fwd[0] * np.sign(pos[0]) > 0 else "in"
+        skipped[outwards] = not scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX]
+        assert abs(pos[0]) > half - 3.0
+    assert skipped == {"out": False, "in": True}
