@@ -6,7 +6,8 @@ the measured arm joint velocities [rad/s] and the measured base twist [m/s, rad/
 
 The margins are fixed (:data:`MARGINS`) rather than found by ``tight_layout``, which draws
 every figure once more to measure its labels: that was a third of the plots' time (issue
-#17, about 0.4 s of a run's CPU).
+#17, about 0.4 s of a run's CPU). ``pepper-task run`` draws them in a :class:`PlotWorker`
+process started with the run, so that importing matplotlib overlaps the mission.
 """
 
 from __future__ import annotations
