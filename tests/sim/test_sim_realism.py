@@ -14,6 +14,7 @@ from sim.realism import (
     RealisticRobot,
     apply_physical_effects,
     depth_sigma,
+    rgb_noise,
 )
 from sim.robot import SimRobot
 from sim.world import World, WorldConfig
@@ -326,3 +327,24 @@ def test_episode_physics_are_seeded_draws_within_the_ranges(world) -> None:
     )
     np.testing.assert_allclose(m.actuator_forcerange[hand], force0 * again["grip_scale"], atol=1e-4)
     np.testing.assert_allclose(m.actuator_gainprm[m.actuator("RElbowRoll").id][0], kp0 * 0.25)
+
+
+def test_the_noise_table_is_a_unit_normal_and_flat_frames_get_its_sigma() -> None:
+    """The quantile table behind rgb_noise: zero mean, unit variance, symmetric, tails at
+    ~4.3 sigma; a flat 100 DN frame gets sigma^2 = read^2 + 100 / gain within 2 %, zero mean,
+    and Gaussian tails (0.27 % beyond 3 sigma); the same generator state gives the same frame."""
+    from sim.realism import _normal_table
+
+    z = _normal_table().astype(float)
+    assert abs(z.mean()) < 1e-6 and abs(z.var() - 1.0) < 1e-6
+    np.testing.assert_allclose(z, -z[::-1], atol=1e-6)
+    assert 4.2 < z.max() < 4.4
+    profile = RealismProfile.pepper()
+    flat = np.full((240, 320, 3), 100.0)
+    noisy = rgb_noise(flat, profile, np.random.default_rng(5)).astype(float) - 100.0
+    sigma = math.sqrt(profile.read_noise_dn**2 + 100.0 / profile.shot_gain_e_per_dn)
+    assert abs(noisy.std() / sigma - 1.0) < 0.02
+    assert abs(noisy.mean()) < 0.02
+    assert 0.0015 < np.mean(np.abs(noisy) > 3.0 * sigma + 0.5) < 0.0045
+    again = rgb_noise(flat, profile, np.random.default_rng(5)).astype(float) - 100.0
+    np.testing.assert_array_equal(noisy, again)
