@@ -124,6 +124,12 @@ class PlotWorker:
                 self.close()
         return write_plots(out, data)
 
+    def __enter__(self) -> PlotWorker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
     def close(self) -> None:
         """End the worker (idempotent)."""
         conn, proc = self._conn, self._proc

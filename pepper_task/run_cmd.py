@@ -21,6 +21,7 @@ the truth, box height, handover), and for the clearly labelled test mode
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import signal
@@ -344,83 +345,66 @@ def _robot_setup(config: Config, seed: int, opts: RunOptions) -> MissionSetup:
 
 def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    plotter = None
-    if write:
-        from pepper_task.plots import PlotWorker
+    from pepper_task.plots import PlotWorker
 
-        plotter = PlotWorker()  # imports matplotlib on the other core while the mission runs
-    try:
-        return _run_with(config, seed, opts, out, write, wall0, plotter)
-    finally:
-        if plotter is not None:
-            plotter.close()
+    # the plot worker imports matplotlib on the other core while the mission runs
+    with PlotWorker() if write else contextlib.nullcontext() as plotter:
+        if opts.robot is not None:
+            setup = _robot_setup(config, seed, opts)
+        else:
+            setup = build_setup(config, seed, opts.method, opts.perception, opts.world_overrides)
+        finish_tree = None
+        if write:
+            from pepper_task.tree_cmd import start_tree_files
 
+            finish_tree = start_tree_files(setup.root, out)  # graphviz beside the mission
+        recorder = Recorder(out, setup.robot, setup.mission, opts.quiet, opts.gif and write)
+        grasp_watch = GraspWatch()
 
-def _run_with(
-    config: Config,
-    seed: int,
-    opts: RunOptions,
-    out: Path,
-    write: bool,
-    wall0: float,
-    plotter: Any,
-) -> dict[str, Any]:
-    if opts.robot is not None:
-        setup = _robot_setup(config, seed, opts)
-    else:
-        setup = build_setup(config, seed, opts.method, opts.perception, opts.world_overrides)
-    finish_tree = None
-    if write:
-        from pepper_task.tree_cmd import start_tree_files
+        def evaluate() -> dict[str, Any]:
+            truth = setup.truth
+            grasp_watch.update(setup.robot.time, float(truth.box_height_above_table()))
+            return {
+                "box_z": round(float(truth.wMo[2, 3]), 4),
+                "taken": setup.handover.taken,
+                "person_d": round(float(np.hypot(*truth.bMp[:2, 3])), 3),
+            }
 
-        finish_tree = start_tree_files(setup.root, out)  # graphviz beside the mission
-    recorder = Recorder(out, setup.robot, setup.mission, opts.quiet, opts.gif and write)
-    grasp_watch = GraspWatch()
+        recorder.evaluate = evaluate if setup.truth is not None else None
+        finishers = _pictures(setup, opts, recorder, out) if write else []
+        hook = _FaultsAndEvaluation(setup, opts, recorder)
+        viewer = _open_viewer(setup, opts.viewer)
+        try:
+            outcome, failure = _tick_until_done(setup, config, opts, hook, out, write)
+        finally:
+            recorder.close()
+            if finish_tree is not None and "svg" not in finish_tree():
+                from pepper_task.tree_cmd import GRAPHVIZ_MISSING
 
-    def evaluate() -> dict[str, Any]:
-        truth = setup.truth
-        grasp_watch.update(setup.robot.time, float(truth.box_height_above_table()))
-        return {
-            "box_z": round(float(truth.wMo[2, 3]), 4),
-            "taken": setup.handover.taken,
-            "person_d": round(float(np.hypot(*truth.bMp[:2, 3])), 3),
-        }
-
-    recorder.evaluate = evaluate if setup.truth is not None else None
-    finishers = _pictures(setup, opts, recorder, out) if write else []
-    hook = _FaultsAndEvaluation(setup, opts, recorder)
-    viewer = _open_viewer(setup, opts.viewer)
-    try:
-        outcome, failure = _tick_until_done(setup, config, opts, hook, out, write)
-    finally:
-        recorder.close()
-        if finish_tree is not None and "svg" not in finish_tree():
-            from pepper_task.tree_cmd import GRAPHVIZ_MISSING
-
-            print(f"pepper-task run: {GRAPHVIZ_MISSING}", file=sys.stderr)
-        if viewer is not None:
-            viewer.close()
-        if setup.world is None:
-            setup.robot.close()  # stopped, cameras unsubscribed, watchdog dismissed
-    lost = getattr(setup.robot, "connection_lost", "")
-    if lost:
-        failure = f"lost connection to the robot: {lost}"
-    result = RunResult(
-        seed, opts.method, opts.perception, setup, recorder, grasp_watch, outcome, failure,
-        hook.evaluation,
-    )  # fmt: skip
-    result.wall_time_s = time.perf_counter() - wall0
-    result.config = config.to_dict()
-    report = build_report(result)
-    if setup.world is not None:
-        setup.world.close()
-    report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
-    if write and lost:  # end within the lost-connection bound: the plots take seconds
-        report["plots_error"] = "not drawn: the connection to the robot was lost"
-        (out / "report.json").write_text(json.dumps(report, indent=2))
-    elif write:
-        _write_outputs(out, report, recorder, wall0, finishers, plotter)
-    return report
+                print(f"pepper-task run: {GRAPHVIZ_MISSING}", file=sys.stderr)
+            if viewer is not None:
+                viewer.close()
+            if setup.world is None:
+                setup.robot.close()  # stopped, cameras unsubscribed, watchdog dismissed
+        lost = getattr(setup.robot, "connection_lost", "")
+        if lost:
+            failure = f"lost connection to the robot: {lost}"
+        result = RunResult(
+            seed, opts.method, opts.perception, setup, recorder, grasp_watch, outcome, failure,
+            hook.evaluation,
+        )  # fmt: skip
+        result.wall_time_s = time.perf_counter() - wall0
+        result.config = config.to_dict()
+        report = build_report(result)
+        if setup.world is not None:
+            setup.world.close()
+        report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
+        if write and lost:  # end within the lost-connection bound: the plots take seconds
+            report["plots_error"] = "not drawn: the connection to the robot was lost"
+            (out / "report.json").write_text(json.dumps(report, indent=2))
+        elif write:
+            _write_outputs(out, report, recorder, wall0, finishers, plotter)
+        return report
 
 
 def _pictures(

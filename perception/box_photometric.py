@@ -351,12 +351,13 @@ class PhotometricAligner:
     def _plane_depths(
         self, ks: np.ndarray, R: np.ndarray, t: np.ndarray, xs: np.ndarray, ys: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """(n_c (F, 3), e_c (F, 1, 1), den, Z (F, h, w)): each face plane's depth along the
-        rays, ``Z = e_c / den``, ``den = n_c . (x, y, 1)``; -1 where a ray misses its front."""
+        """(n_c (F, 3), e_c (F, 1, 1), den, Z (F, h, w)), float32: each face plane's depth
+        along the rays, ``Z = e_c / den``, ``den = n_c . (x, y, 1)``; -1 where a ray misses
+        its front."""
         nc = self._normal[ks] @ R.T  # (F, 3)
         ec = (self._e[ks] + nc @ t)[:, None, None].astype(np.float32)
-        nc32 = nc.astype(np.float32)
-        den = xs * nc32[:, 0, None, None] + ys * nc32[:, 1, None, None] + nc32[:, 2, None, None]
+        nc = nc.astype(np.float32)
+        den = xs * nc[:, 0, None, None] + ys * nc[:, 1, None, None] + nc[:, 2, None, None]
         with np.errstate(divide="ignore", invalid="ignore"):
             Z = np.where(den < -1e-9, ec / den, np.float32(-1.0))  # (F, h, w) [m]
         return nc, ec, den, Z
@@ -370,15 +371,13 @@ class PhotometricAligner:
         ys: np.ndarray,
         Z: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(A (F, 2, 3), g_st (F, 2, h, w), m_st (F, 2, h, w)): the cell axes in the camera
-        ``R c / |c|^2``, ``g = A . (x, y, 1)`` and the texel coordinates of each pixel's face
-        point, ``(Z g + s_0) n - 1/2`` clipped to the cell (cells of n texels)."""
+        """(A (F, 2, 3), g_st (F, 2, h, w), m_st (F, 2, h, w)), float32: the cell axes in
+        the camera ``R c / |c|^2``, ``g = A . (x, y, 1)`` and the texel coordinates of each
+        pixel's face point, ``(Z g + s_0) n - 1/2`` clipped to the cell (cells of n texels)."""
         A = self._cell_axes[ks] @ R.T  # (F, 2, 3): R c / |c|^2 for s and t
         c0 = (self._cell_c0[ks] - A @ t).astype(np.float32)  # (F, 2)
-        A32 = A.astype(np.float32)
-        g_st = (
-            xs * A32[..., 0, None, None] + ys * A32[..., 1, None, None] + A32[..., 2, None, None]
-        )  # (F, 2, h, w)
+        A = A.astype(np.float32)
+        g_st = xs * A[..., 0, None, None] + ys * A[..., 1, None, None] + A[..., 2, None, None]
         n = self._n
         m_st = (Z[:, None] * g_st + c0[..., None, None]) * np.float32(n) - np.float32(0.5)
         np.clip(m_st, -1.0, n, out=m_st)
@@ -401,7 +400,6 @@ class PhotometricAligner:
         K: CameraIntrinsics,
     ) -> list:
         """Per face (grad_u c_k, grad_u T_k, Z_k) of the batched render (see :meth:`render`)."""
-        A, nc = A.astype(np.float32), nc.astype(np.float32)
         r0, r1, r2, r3 = ramps[:, 0], ramps[:, 1], ramps[:, 2], ramps[:, 3]
         r01, r12, r02 = r0 * r1, r1 * r2, r0 * r2
         others = np.stack([r12 * r3, r02 * r3, r01 * r3, r01 * r2], 1)  # (F, 4, h, w)

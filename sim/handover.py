@@ -52,14 +52,12 @@ class PersonHandover:
         self._box_qadr = int(m.jnt_qposadr[m.joint("box_free").id])
         self._box_vadr = int(m.jnt_dofadr[m.joint("box_free").id])
         self._box_geom = int(m.geom("box").id)
-        self._hand_geoms = _subtree_geoms(m, int(m.geom_bodyid[m.geom("r_palm").id]))
-        self._support_geoms = _subtree_geoms(m, int(m.body("table").id)) | frozenset(
-            g for g in range(m.ngeom) if int(m.geom_bodyid[g]) == 0
-        )  # the table and the floor: a box resting on them is not in the gripper
+        # per geom id: on the right hand; the table or the floor (a box resting on them is
+        # not in the gripper)
         self._is_hand = np.zeros(m.ngeom, bool)
-        self._is_hand[list(self._hand_geoms)] = True
-        self._is_support = np.zeros(m.ngeom, bool)
-        self._is_support[list(self._support_geoms)] = True
+        self._is_hand[list(_subtree_geoms(m, int(m.geom_bodyid[m.geom("r_palm").id])))] = True
+        self._is_support = m.geom_bodyid == 0
+        self._is_support[list(_subtree_geoms(m, int(m.body("table").id)))] = True
         self.taken_at: float | None = None
         self.taken_distance: float | None = None  # [m] from the person's axis when taken
         self.held_at: float | None = None  # [s] last time the box touched the right hand
