@@ -54,10 +54,10 @@ class PersonHandover:
         self._box_geom = int(m.geom("box").id)
         # per geom id: on the right hand; the table or the floor (a box resting on them is
         # not in the gripper)
-        self._is_hand = np.zeros(m.ngeom, bool)
-        self._is_hand[list(_subtree_geoms(m, int(m.geom_bodyid[m.geom("r_palm").id])))] = True
-        self._is_support = m.geom_bodyid == 0
-        self._is_support[list(_subtree_geoms(m, int(m.body("table").id)))] = True
+        hand = _subtree_geoms(m, int(m.geom_bodyid[m.geom("r_palm").id]))
+        support = _subtree_geoms(m, int(m.body("table").id))
+        self._is_hand = [g in hand for g in range(m.ngeom)]
+        self._is_support = [int(m.geom_bodyid[g]) == 0 or g in support for g in range(m.ngeom)]
         self.taken_at: float | None = None
         self.taken_distance: float | None = None  # [m] from the person's axis when taken
         self.held_at: float | None = None  # [s] last time the box touched the right hand
@@ -80,18 +80,25 @@ class PersonHandover:
     def box_in_hand(self) -> bool:
         """The box touches the right hand (palm, fingers, thumb) and not the table or floor.
 
-        On the contact arrays at once (``data.contact.geom``): called before every physics
-        step, where a Python loop over ``data.contact[i]`` cost ~30 us (issue #17)."""
+        Called before every physics step, on the contact pairs as a Python list (~3 us for
+        the few contacts of a step): numpy's per-call overhead on the (ncon, 2) array cost
+        ~35 us a step, and a loop over ``data.contact[i]`` ~30 us (issue #17)."""
         d = self.world.data
         if d.ncon == 0:
             return False
-        pairs = d.contact.geom  # (ncon, 2)
-        on_box = pairs == self._box_geom
-        rows = on_box.any(axis=1)
-        if not rows.any():
-            return False
-        other = np.where(on_box[rows, 0], pairs[rows, 1], pairs[rows, 0])
-        return bool(not self._is_support[other].any() and self._is_hand[other].any())
+        box, is_hand, is_support = self._box_geom, self._is_hand, self._is_support
+        touches_hand = False
+        for a, b in d.contact.geom.tolist():
+            if a == box:
+                other = b
+            elif b == box:
+                other = a
+            else:
+                continue
+            if is_support[other]:
+                return False
+            touches_hand = touches_hand or is_hand[other]
+        return touches_hand
 
     def _pre_step(self, world: World) -> None:
         d = world.data

@@ -245,20 +245,20 @@ class SimRobot:
     def sonar_ranges(self) -> dict[str, float]:
         """Sonar readings [m] by name (``front``, ``back``): the nearest echo of each sonar's
         rays, in ``SONAR_RANGE_M`` (nearer than 0.3 m reads 0.3, no echo reads 5.0)."""
-        m, d = self.world.model, self.world.data
+        m, data = self.world.model, self.world.sensor_data()
         lo, hi = SONAR_RANGE_M
         out = {}
         for name, rays in SONARS.items():
-            hits = [float(d.sensordata[m.sensor_adr[m.sensor(r).id]]) for r in rays]
+            hits = [float(data[m.sensor_adr[m.sensor(r).id]]) for r in rays]
             echo = [h for h in hits if h >= 0.0]
             out[name] = min(max(min(echo), lo), hi) if echo else hi
         return out
 
     def bumpers(self) -> dict[str, bool]:
         """Bumpers by name (``front_left``, ``front_right``, ``back``): pressed or not."""
-        m, d = self.world.model, self.world.data
+        m, data = self.world.model, self.world.sensor_data()
         return {
-            name: float(d.sensordata[m.sensor_adr[m.sensor(s).id]]) > BUMPER_FORCE_N
+            name: float(data[m.sensor_adr[m.sensor(s).id]]) > BUMPER_FORCE_N
             for name, s in BUMPERS.items()
         }
 

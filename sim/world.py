@@ -201,6 +201,7 @@ def _velocity_servos(model: mujoco.MjModel) -> None:
             model.actuator_actearly[i] = 1
 
 
+_SENSORS_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)
 _PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
 _NONE = int(mujoco.mjtGeom.mjGEOM_NONE)
@@ -414,6 +415,8 @@ class World:
         self.spec = spec
         _velocity_servos(self.model)
         self.model.opt.timestep = self.config.physics_dt
+        # the sensors are computed when read (sensor_data), not at every physics step
+        self.model.opt.disableflags |= _SENSORS_OFF
         self.data = mujoco.MjData(self.model)
         self.substeps = round(self.config.control_dt / self.config.physics_dt)
         self._pre_step: list[Callable[[World], None]] = []
@@ -592,6 +595,24 @@ class World:
         """One control period: ``control_dt / physics_dt`` physics steps."""
         for _ in range(self.substeps):
             self.step()
+
+    def sensor_data(self) -> np.ndarray:
+        """``data.sensordata`` of the current state, computed now.
+
+        The model's sensors (the sonars' rangefinder rays, the bumpers' touch sums) cost ~20 %
+        of a physics step and are read at the control rate, so ``mjDSBL_SENSOR`` keeps
+        ``mj_step`` from computing them; this runs MuJoCo's sensor stages on what the last
+        step left (its kinematics, contacts and constraint forces), i.e. what the step itself
+        would have computed (tests/sim/test_sim_safety_sensors.py checks it bit for bit)."""
+        m, d = self.model, self.data
+        m.opt.disableflags &= ~_SENSORS_OFF
+        try:
+            mujoco.mj_sensorPos(m, d)
+            mujoco.mj_sensorVel(m, d)
+            mujoco.mj_sensorAcc(m, d)
+        finally:
+            m.opt.disableflags |= _SENSORS_OFF
+        return d.sensordata
 
     def warnings(self) -> dict[str, int]:
         """MuJoCo warning counters that are non-zero (e.g. contact buffer full, bad qacc)."""

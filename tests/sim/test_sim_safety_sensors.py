@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -94,3 +95,33 @@ def test_bumpers_press_when_the_base_drives_into_a_wall(vx: float, pressed: tupl
         assert seen == set(pressed)
     finally:
         world.close()
+
+
+def test_sensors_read_on_demand_equal_those_computed_in_every_step() -> None:
+    """The world computes its sensors when read (``World.sensor_data``), not in every
+    ``mj_step``: driving into a wall, every control period's readings equal to the bit
+    those of a twin world whose steps compute them (MuJoCo's default), bumper forces and
+    sonar echoes included."""
+    hook = _walls((-1.5, -1.0), (-2.5, 1.0))
+    worlds = [World(WorldConfig(seed=0, randomize=False, person="absent"), spec_hook=hook)]
+    worlds.append(World(WorldConfig(seed=0, randomize=False, person="absent"), spec_hook=hook))
+    lazy, eager = worlds
+    eager.model.opt.disableflags = 0  # mj_step computes the sensors, as by default
+    try:
+        robots = [_robot_at(w, -2.0) for w in worlds]
+        for r in robots:
+            r.set_base_velocity(0.3, 0.0, 0.0)
+        readings = []
+        for _ in range(40):
+            for r in robots:
+                r.advance()
+            got = lazy.sensor_data().copy()
+            np.testing.assert_array_equal(got, eager.data.sensordata)
+            readings.append(got)
+        readings = np.array(readings)
+        touch = lazy.model.sensor_type == int(mujoco.mjtSensor.mjSENS_TOUCH)
+        assert readings[:, touch].max() > 1.0  # the bumpers pressed (N)
+        assert np.ptp(readings[:, ~touch], axis=0).max() > 0.1  # the sonar echoes moved (m)
+    finally:
+        for w in worlds:
+            w.close()
