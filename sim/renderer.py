@@ -141,4 +141,7 @@ class SceneRenderer:
         self._scenes.clear()
 
     def __del__(self) -> None:
-        self.close()
+        try:
+            self.close()
+        except (AttributeError, TypeError):  # at interpreter exit, modules already torn down
+            pass

@@ -55,8 +55,11 @@
            directional="false" castshadow="false"/>
     <light name="fill" pos="-1.5 1.5 2.5" dir="0.5 -0.5 -1" diffuse="0.35 0.35 0.35" specular="0 0 0"
            castshadow="false"/>
-    <!-- 40 x 40 m, drawn in 0.4 m cells (a plane collides as an infinite one whatever its size;
-         MuJoCo draws at most 200 x 200 cells, the per-vertex lighting wants them small). An
+    <!-- 40 x 40 m, drawn in 0.8 m cells (twice the third size number: MuJoCo's makePlane; a
+         plane collides as an infinite one whatever its size; MuJoCo draws at most 200 x 200
+         cells, the per-vertex lighting wants them small). Drawing it as 8 m tiles that the
+         view culling drops saved ~0.3 ms of CPU a bottom-camera frame and cost as much in
+         culling: the floor's cost is its pixels, not its vertices (issue #17). An
          infinite plane is drawn as 200 x 200 cells around the camera whatever its spacing, and
          so was the 80 x 80 m floor before: 100 x 100 cells cost the bottom camera 6.5 ms a
          320x240 frame against 17 ms on a loaded 2-core machine (llvmpipe transforms every
