@@ -95,6 +95,7 @@ class PlotWorker:
     def __init__(self) -> None:
         self._conn: Connection | None = None
         self._proc: Any = None
+        self._request: tuple[Path, PlotData] | None = None  # submitted, not yet collected
         try:
             ctx = multiprocessing.get_context("spawn")  # no fork of a process holding GL
             parent, child = ctx.Pipe()
@@ -107,12 +108,26 @@ class PlotWorker:
         except Exception:  # no worker: draw() draws in this process
             self._conn = self._proc = None
 
-    def draw(self, out: Path, data: PlotData) -> list[str]:
-        """Write the plots into ``out`` (:func:`write_plots`); the file names."""
+    def submit(self, out: Path, data: PlotData) -> None:
+        """Hand the plots of ``out`` to the worker, which draws them while this process
+        goes on (the run closes its video meanwhile); :meth:`result` collects them."""
+        self._request = (out, data)
         conn = self._conn
         if conn is not None:
             try:
                 conn.send((str(out), data))
+            except (BrokenPipeError, EOFError, OSError):
+                self.close()  # the worker is gone: result() draws here
+
+    def result(self) -> list[str]:
+        """The file names of the submitted plots (:func:`write_plots`), drawn by the worker,
+        or here when it cannot (it died, or never started)."""
+        if self._request is None:
+            raise RuntimeError("PlotWorker.result() before submit()")
+        (out, data), self._request = self._request, None
+        conn = self._conn
+        if conn is not None:
+            try:
                 if conn.poll(DRAW_TIMEOUT):
                     status, value = conn.recv()
                     if status == "ok":
@@ -123,6 +138,11 @@ class PlotWorker:
             finally:
                 self.close()
         return write_plots(out, data)
+
+    def draw(self, out: Path, data: PlotData) -> list[str]:
+        """Write the plots into ``out`` (:func:`write_plots`); the file names."""
+        self.submit(out, data)
+        return self.result()
 
     def __enter__(self) -> PlotWorker:
         return self

@@ -448,8 +448,10 @@ def _write_outputs(
     from pepper_task.plots import PlotData
 
     (out / "report.json").write_text(json.dumps(report, indent=2))
-    try:
-        report["plots"] = plotter.draw(out, PlotData.of(recorder))
+    submitted = False
+    try:  # the plot worker draws while the GIF, the video and the recording are closed here
+        plotter.submit(out, PlotData.of(recorder))
+        submitted = True
     except Exception as exc:
         report["plots_error"] = str(exc)
     if recorder.frames:
@@ -461,6 +463,11 @@ def _write_outputs(
             report["gif_error"] = str(exc)
     for finish in finishers:
         report.update(finish())
+    if submitted:
+        try:
+            report["plots"] = plotter.result()
+        except Exception as exc:
+            report["plots_error"] = str(exc)
     report["wall_time_s"] = round(time.perf_counter() - wall0, 2)
     (out / "report.json").write_text(json.dumps(report, indent=2))
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 import multiprocessing
 import pickle
 import signal
+import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -196,21 +197,52 @@ class MissionVideo:
         self.error = ""
         self._conn: Connection | None = None
         self._worker: Any = None
+        self._starter: threading.Thread | None = None
+        self._pending: list[tuple[Any, list[str]]] = []  # frames awaiting the worker's start
 
-    def _start(self) -> None:
-        ctx = multiprocessing.get_context("spawn")  # no fork of a process holding GL and threads
-        parent, child = ctx.Pipe()
-        model = pickle.dumps(self.camera.world.model)
-        fps = 1.0 / self.camera.config.period
-        self._worker = ctx.Process(
-            target=_video_worker,
-            args=(child, model, str(self.out / PARTIAL_NAME), fps),
-            name="pepper-task-video",
-            daemon=True,
+    def _begin(self) -> None:
+        """Spawn the worker from a thread: the spawn blocks while the new process imports
+        (~0.9 s), and the mission goes on meanwhile (issue #17); frames wait in
+        ``_pending`` until it has started."""
+        model = pickle.dumps(self.camera.world.model)  # here, between two steps of the world
+        self._starter = threading.Thread(
+            target=self._start, args=(model,), name="pepper-task-video-start", daemon=True
         )
-        self._worker.start()
-        child.close()
-        self._conn = parent
+        self._starter.start()
+
+    def _start(self, model: bytes) -> None:
+        try:
+            ctx = multiprocessing.get_context("spawn")  # no fork of a process holding GL
+            parent, child = ctx.Pipe()
+            fps = 1.0 / self.camera.config.period
+            worker = ctx.Process(
+                target=_video_worker,
+                args=(child, model, str(self.out / PARTIAL_NAME), fps),
+                name="pepper-task-video",
+                daemon=True,
+            )
+            worker.start()
+            child.close()
+            self._worker, self._conn = worker, parent
+        except Exception as exc:
+            self.error = self.error or f"video worker not started: {type(exc).__name__}: {exc}"
+
+    def _flush(self, wait: bool) -> None:
+        """Hand the pending frames to the worker once it has started (``wait``: until it
+        has)."""
+        starter = self._starter
+        if starter is None:
+            return
+        if starter.is_alive():
+            if not wait:
+                return
+            starter.join()
+        pending, self._pending = self._pending, []
+        if self._conn is None:  # not started: the error says why
+            return
+        for msg in pending:
+            self._conn.send(msg)
+            self.frames += 1
 
     def __call__(self, root: Any, t: float, stage: str, errors: dict[str, float]) -> None:
         if self.error or not self.camera.due():
@@ -218,16 +250,19 @@ class MissionVideo:
         try:
             shot = self.camera.shot()
             lines = [f"t = {t:5.1f} s   {stage}", self.error_text(stage, errors)]
-            if self._conn is None:
-                self._start()
-            assert self._conn is not None
-            self._conn.send((shot, [x for x in lines if x]))
-            self.frames += 1
+            if self._starter is None:
+                self._begin()
+            self._pending.append((shot, [x for x in lines if x]))
+            self._flush(wait=False)
         except Exception as exc:  # a broken video must not stop the mission
             self.error = f"{type(exc).__name__}: {exc}"
 
     def _collect(self) -> None:
         """End the worker: its frame count and error, the process joined."""
+        try:
+            self._flush(wait=True)
+        except (BrokenPipeError, EOFError, OSError) as exc:
+            self.error = self.error or f"video worker lost: {type(exc).__name__}: {exc}"
         conn, worker = self._conn, self._worker
         self._conn = self._worker = None
         if conn is None:

@@ -177,6 +177,7 @@ def test_a_video_worker_that_dies_costs_the_video_not_the_run(tmp_path: Path) ->
     for _ in range(3):
         video(None, world.time, "base_servo", {})
         world.step_control()
+    video._flush(wait=True)  # the worker is spawned from a thread; the frames waited for it
     assert video.frames == 3 and not video.error
     video._worker.kill()
     video._worker.join()
@@ -187,4 +188,33 @@ def test_a_video_worker_that_dies_costs_the_video_not_the_run(tmp_path: Path) ->
     assert "video_error" in result and "BrokenPipeError" in result["video_error"]
     assert result["video_frames"] == 3
     assert not (tmp_path / "mission.mp4").exists()
+    world.close()
+
+
+def test_a_video_worker_that_cannot_start_costs_the_video_not_the_run(tmp_path, monkeypatch):
+    """The worker is spawned from a thread while the mission goes on; when the spawn fails
+    the frames waiting for it are dropped, later frames are not taken, and finish() reports
+    why (no partial file, no raise)."""
+    import multiprocessing
+
+    from pepper_task.video import MissionVideo
+    from sim.video_camera import FollowCamera
+    from sim.world import World, WorldConfig
+
+    class NoSpawn:
+        def __init__(self, *args, **kwargs):
+            raise OSError("no processes left")
+
+    ctx = multiprocessing.get_context("spawn")
+    monkeypatch.setattr(ctx, "Process", NoSpawn)
+    world = World(WorldConfig(seed=0))
+    camera = FollowCamera(world, FollowCameraConfig(width=64, height=48, period=0.05))
+    video = MissionVideo(tmp_path, camera, lambda stage, errors: "")
+    for _ in range(3):
+        video(None, world.time, "base_servo", {})
+        world.step_control()
+    result = video.finish()
+    assert result["video_error"] == "video worker not started: OSError: no processes left"
+    assert result["video_frames"] == 0 and video._pending == []
+    assert not list(tmp_path.iterdir())
     world.close()
