@@ -246,7 +246,10 @@ def _normal_table() -> np.ndarray:
     for a 320x240 RGB frame on a 2-core machine, the draw and the lookup take 2.1 ms
     (issue #17)."""
     inv = statistics.NormalDist().inv_cdf
-    z = np.array([inv((i + 0.5) / NORMAL_LEVELS) for i in range(NORMAL_LEVELS)])
+    half = np.array([inv((i + 0.5) / NORMAL_LEVELS) for i in range(NORMAL_LEVELS // 2)])
+    # the upper half mirrors the lower: p and 1 - p are exact binary fractions, and
+    # NormalDist's algorithm (Wichura's AS241) is odd in p - 1/2 to the bit
+    z = np.concatenate([half, -half[::-1]])
     return (z / np.sqrt(np.mean(z * z))).astype(np.float32)
 
 
