@@ -8,6 +8,7 @@ benchmarks build their worlds with :func:`make_world` and their controllers' cal
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -23,14 +24,21 @@ if TYPE_CHECKING:
 def release_box_tracker(delivery: Any, perception: str, truth: Any) -> Any:
     """The box tracker of the retract's release check (:class:`perception.release_check.
     ReleaseCheck`): a second :class:`perception.box_tracker.BoxTracker` for the
-    ``release_camera`` images, or the labelled truth test mode's tracker of that camera."""
+    ``release_camera`` images, or the labelled truth test mode's tracker of that camera.
+
+    The check reads the box's position only (it compares where the box and the hand went),
+    so its tracker re-detects on a jump of the position (``max_jump_translation``), not of
+    the orientation: the box the person holds, half hidden by the opening hand, jumped
+    9-34 deg between frames and was re-detected on most frames of the look phase (seed 3:
+    11 initialisations of ~200-500 ms before two sightings; 5 without the rotation gate;
+    seeds 0-3: 27 -> 12, every release confirmed; issue #17)."""
     if perception == "truth":
         from pepper_task.truth_perception import TruthBoxTracker
 
         return TruthBoxTracker(truth, "c_top" if delivery.release_camera == "CameraTop" else "c")
-    from perception.box_tracker import BoxTracker
+    from perception.box_tracker import BoxTracker, BoxTrackerConfig
 
-    return BoxTracker()
+    return BoxTracker(config=BoxTrackerConfig(max_jump_rotation=math.pi))
 
 
 def make_world(world: WorldSection, seed: int, **overrides: object) -> Any:

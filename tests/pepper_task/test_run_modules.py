@@ -63,3 +63,17 @@ def test_world_section_maps_onto_the_world_config() -> None:
     assert -10.0 - 1e-9 <= off <= 30.0 + 1e-9
     # seeded: the same seed draws the same kind and start
     assert Config().world.person_kind(3) == Config().world.person_kind(3)
+
+
+def test_the_release_check_tracker_gates_position_jumps_only() -> None:
+    """The release check compares positions (perception/release_check.py): its box tracker
+    re-detects on a position jump as the mission's does, and on no rotation jump."""
+    from pepper_task.mission import release_box_tracker
+    from perception.box_tracker import BoxTrackerConfig
+    from servo.handover import DeliveryConfig
+
+    cfg = release_box_tracker(DeliveryConfig(), "real", None).config
+    default = BoxTrackerConfig()
+    assert cfg.max_jump_rotation >= math.pi > default.max_jump_rotation
+    assert cfg.max_jump_translation == default.max_jump_translation
+    assert cfg == BoxTrackerConfig(max_jump_rotation=cfg.max_jump_rotation)
