@@ -188,28 +188,34 @@ class BoxModel:
         offs = np.array([r + u, -r + u, -r - u, r - u]) * d
         return P + offs
 
+    @cached_property
+    def _face_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(normals (6, 3), centres (6, 3) [m])`` of the faces, in o."""
+        return (
+            np.array([f.normal for f in self.faces]),
+            np.array([f.centre for f in self.faces]),
+        )
+
+    def _face_view(self, cMo: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(n . (oPc - centre), |oPc - centre| [m])`` (6,) each, ``oPc = -R^T t`` the camera
+        centre in o."""
+        R, t = cMo[:3, :3], cMo[:3, 3]
+        normals, centres = self._face_arrays
+        d = -R.T @ t - centres
+        return (normals * d).sum(axis=1), np.sqrt((d * d).sum(axis=1))
+
     def visible_faces(self, cMo: np.ndarray, min_cos: float = 0.0) -> np.ndarray:
         """(6,) bool: faces whose outward normal points at the camera.
 
         cos(angle) = n . (oPc - centre) / |oPc - centre| > ``min_cos``.
         """
-        R, t = cMo[:3, :3], cMo[:3, 3]
-        oPc = -R.T @ t  # camera centre in o
-        out = np.zeros(len(self.faces), dtype=bool)
-        for k, f in enumerate(self.faces):
-            d = oPc - f.centre
-            out[k] = float(f.normal @ d) > min_cos * float(np.linalg.norm(d))
-        return out
+        dot, dist = self._face_view(cMo)
+        return dot > min_cos * dist
 
     def face_cosines(self, cMo: np.ndarray) -> np.ndarray:
         """(6,) cosine between each outward normal and the direction to the camera."""
-        R, t = cMo[:3, :3], cMo[:3, 3]
-        oPc = -R.T @ t
-        out = np.empty(len(self.faces))
-        for k, f in enumerate(self.faces):
-            d = oPc - f.centre
-            out[k] = float(f.normal @ d) / float(np.linalg.norm(d))
-        return out
+        dot, dist = self._face_view(cMo)
+        return dot / dist
 
     @cached_property
     def _printed_lines(self) -> list[ModelLine]:
@@ -226,41 +232,49 @@ class BoxModel:
         return lines
 
     @cached_property
-    def _silhouette_candidates(self) -> list[ModelLine]:
-        lines = []
+    def _silhouettes(self) -> list[tuple[ModelLine, ModelLine]]:
+        """Per box edge ``(i, j, fa, fb)``: its silhouette line when ``fa`` is the visible
+        face and when ``fb`` is; ``outward`` is the in-plane direction of the visible face
+        pointing across the edge."""
+        out = []
         for i, j, fa, fb in self.edges:
-            p0, p1 = self.points[i], self.points[j]
-            mid = 0.5 * (p0 + p1)
-            lines.append(
-                ModelLine(p0.copy(), p1.copy(), mid / np.linalg.norm(mid), (fa, fb), "edge", +1)
-            )
-        return lines
+            p0, p1 = self.points[i].copy(), self.points[j].copy()
+            pair = []
+            for k in (fa, fb):
+                f = self.faces[k]
+                o = 0.5 * (p0 + p1) - f.centre
+                o -= f.normal * float(f.normal @ o)
+                pair.append(ModelLine(p0, p1, o / np.linalg.norm(o), (fa, fb), "silhouette", +1))
+            out.append((pair[0], pair[1]))
+        return out
 
     def tracked_lines(self, cMo: np.ndarray, min_cos: float = 0.2) -> list[ModelLine]:
         """Lines the moving-edge tracker follows from pose ``cMo``.
 
         Silhouette box edges (one adjacent face visible) and the printed lines of faces seen at
         more than acos(``min_cos``) from grazing. The silhouette ``outward`` is the in-plane
-        direction of the visible face pointing across the edge.
+        direction of the visible face pointing across the edge. The same pose pattern gives
+        the same line objects (cached), so per-line caches keyed on them hit.
         """
-        vis = self.visible_faces(cMo)
-        cos = self.face_cosines(cMo)
-        out: list[ModelLine] = []
-        for line in self._silhouette_candidates:
-            fa, fb = line.faces
-            if vis[fa] != vis[fb]:
-                f = self.faces[fa if vis[fa] else fb]
-                mid = 0.5 * (line.p0 + line.p1)
-                o = mid - f.centre
-                o -= f.normal * float(f.normal @ o)
-                out.append(
-                    ModelLine(line.p0, line.p1, o / np.linalg.norm(o), line.faces, "silhouette", +1)
-                )
-        for line in self._printed_lines:
-            k = line.faces[0]
-            if vis[k] and cos[k] > min_cos:
-                out.append(line)
-        return out
+        dot, dist = self._face_view(cMo)
+        vis = dot > 0.0
+        seen = vis & (dot / dist > min_cos)
+        key = (vis.tobytes(), seen.tobytes())
+        hit = self._tracked_cache.get(key)
+        if hit is None:
+            hit = [
+                pair[0] if vis[fa] else pair[1]
+                for (_, _, fa, fb), pair in zip(self.edges, self._silhouettes)
+                if vis[fa] != vis[fb]
+            ]
+            hit += [line for line in self._printed_lines if seen[line.faces[0]]]
+            self._tracked_cache[key] = hit
+        return list(hit)
+
+    @cached_property
+    def _tracked_cache(self) -> dict[tuple[bytes, bytes], list[ModelLine]]:
+        """Visible / well-seen face patterns -> their tracked lines."""
+        return {}
 
     # ------------------------------------------------------------------ appearance
     @cached_property

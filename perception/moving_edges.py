@@ -112,6 +112,45 @@ def _empty(n_expected: int, n_lines: int, contrast: dict) -> EdgeSites:
 
 
 @dataclass(frozen=True)
+class _LineSet:
+    """Per-line constants of one list of model lines (cached while the same objects recur)."""
+
+    lines: tuple[ModelLine, ...]
+    P0: np.ndarray  # (L, 3) [m] first end of each line (in o)
+    P1: np.ndarray  # (L, 3) [m] second end
+    X4: np.ndarray  # (4L, 3) [m] P0, P1, midpoints, midpoints + 2 mm outwards (in o)
+    polarity: np.ndarray  # (L,) float, +-1
+    keys: list  # (L,) :func:`line_key` of each line
+
+
+_LINE_SETS: dict[tuple[int, ...], _LineSet] = {}
+
+
+def _line_set(lines: list[ModelLine]) -> _LineSet:
+    """The :class:`_LineSet` of ``lines``, cached by the identity of the line objects."""
+    ids = tuple(map(id, lines))
+    hit = _LINE_SETS.get(ids)
+    if hit is not None and all(x is y for x, y in zip(hit.lines, lines)):
+        return hit
+    P0 = np.array([ln.p0 for ln in lines])
+    P1 = np.array([ln.p1 for ln in lines])
+    out = np.array([ln.outward for ln in lines])
+    mid = 0.5 * (P0 + P1)
+    hit = _LineSet(
+        lines=tuple(lines),
+        P0=P0,
+        P1=P1,
+        X4=np.concatenate([P0, P1, mid, mid + 0.002 * out]),
+        polarity=np.array([ln.polarity for ln in lines], dtype=float),
+        keys=[line_key(ln) for ln in lines],
+    )
+    if len(_LINE_SETS) > 256:
+        _LINE_SETS.clear()
+    _LINE_SETS[ids] = hit
+    return hit
+
+
+@dataclass(frozen=True)
 class _Projection:
     """The model lines projected from ``cMo``: image segments, their normals, what to track."""
 
@@ -125,29 +164,29 @@ class _Projection:
 
 
 def _project(
-    lines: list[ModelLine], cMo: np.ndarray, K: CameraIntrinsics, cfg: MovingEdgeConfig
+    ls: _LineSet, cMo: np.ndarray, K: CameraIntrinsics, cfg: MovingEdgeConfig
 ) -> _Projection:
     """All lines at once: end points, and a point 2 mm outwards of each midpoint."""
     R, t = cMo[:3, :3], cMo[:3, 3]
-    nl = len(lines)
-    P0 = np.array([ln.p0 for ln in lines])  # (L, 3) [m]
-    P1 = np.array([ln.p1 for ln in lines])
-    out = np.array([ln.outward for ln in lines])
-    mid = 0.5 * (P0 + P1)
-    cX = np.concatenate([P0, P1, mid, mid + 0.002 * out]) @ R.T + t  # (4L, 3)
+    nl = len(ls.lines)
+    cX = ls.X4 @ R.T + t  # (4L, 3)
     z = cX[:, 2]
     ok_z = np.all(z.reshape(4, nl) >= 0.02, axis=0)
     zs = np.where(z > 1e-6, z, 1e-6)
-    uv = np.stack([K.px * cX[:, 0] / zs + K.u0, K.py * cX[:, 1] / zs + K.v0], 1).reshape(4, nl, 2)
-    a, b, q0, q1 = uv
+    uv = np.empty((4 * nl, 2))
+    uv[:, 0] = K.px * cX[:, 0] / zs + K.u0
+    uv[:, 1] = K.py * cX[:, 1] / zs + K.v0
+    a, b, q0, q1 = uv.reshape(4, nl, 2)
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
     good = ok_z & (length >= cfg.min_length)
     tdir = d / np.maximum(length, 1e-9)[:, None]
-    n = np.stack([-tdir[:, 1], tdir[:, 0]], 1)
-    flip = np.einsum("ij,ij->i", n, q1 - q0) < 0
-    n[flip] = -n[flip]
-    return _Projection(P0, P1, a, length, tdir, n, good)
+    n = np.empty((nl, 2))
+    n[:, 0] = -tdir[:, 1]
+    n[:, 1] = tdir[:, 0]
+    dq = q1 - q0
+    n[n[:, 0] * dq[:, 0] + n[:, 1] * dq[:, 1] < 0] *= -1.0
+    return _Projection(ls.P0, ls.P1, a, length, tdir, n, good)
 
 
 def _sites(
@@ -226,8 +265,9 @@ def _valid_candidates(
     above the likelihood threshold and, where the line's contrast ``E`` is known, inside
     the contrast tolerance; a line the tolerance kills falls back to the polarity test
     alone (the contrast is re-learnt). ``cnt``: sites per line (at least 1)."""
-    padded = np.pad(sgn, ((0, 0), (1, 1)), constant_values=-np.inf)
-    peak = (sgn >= padded[:, :-2]) & (sgn >= padded[:, 2:]) & (sgn > cfg.likelihood_threshold)
+    peak = sgn > cfg.likelihood_threshold
+    peak[:, 1:] &= sgn[:, 1:] >= sgn[:, :-1]
+    peak[:, :-1] &= sgn[:, :-1] >= sgn[:, 1:]
     tol = peak & ~np.isnan(E)[:, None]
     with np.errstate(invalid="ignore"):
         tol &= (sgn >= (1 - cfg.mu1) * E[:, None]) & (sgn <= (1 + cfg.mu2) * E[:, None])
@@ -291,7 +331,8 @@ def track_lines(
     nl = len(lines)
     if nl == 0:
         return _empty(0, 0, {})
-    proj = _project(lines, cMo, K, cfg)
+    ls = _line_set(lines)
+    proj = _project(ls, cMo, K, cfg)
     sites = _sites(proj, cfg, R_ + half + 2, grey.shape)
     if sites is None:
         return _empty(0, 0, {})
@@ -300,9 +341,8 @@ def track_lines(
     nrm = proj.n[lid]
     N = len(p)
     resp = _mask_response(grey, p, nrm, proj.tdir[lid], R_, half)
-    pol = np.array([ln.polarity for ln in lines], dtype=float)[lid]
-    sgn = resp * pol[:, None]
-    keys = [line_key(line) for line in lines]
+    sgn = resp * ls.polarity[lid][:, None]
+    keys = ls.keys
     expected_contrast = expected_contrast or {}
     E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
     valid, cnt = _valid_candidates(sgn, lid, nl, E_line[lid], cfg)
