@@ -161,13 +161,94 @@ class BoxTracker:
 
     # ------------------------------------------------------------------ helpers
     def _grey(self, image: np.ndarray) -> np.ndarray:
+        """float32 grey image, normalised to a median of 128 grey levels when configured."""
         g = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        gain = self._light_gain(g)
         g = g.astype(np.float32)
-        if self.config.normalise_light:
-            med = float(np.median(g[::4, ::4]))
-            if med > 1.0:
-                g *= 128.0 / med
+        if gain is not None:
+            g *= gain
         return g
+
+    def _light_gain(self, g: np.ndarray) -> float | None:
+        """The factor ``128 / median`` on the grey image ``g`` (median of every 4th pixel in
+        both directions; uint8 by its histogram), None when not normalising (or median <= 1)."""
+        if not self.config.normalise_light:
+            return None
+        sub = g[::4, ::4]
+        if sub.dtype == np.uint8:
+            cum = np.cumsum(np.bincount(sub.ravel(), minlength=256))
+            n = sub.size
+            lo, hi = np.searchsorted(cum, [(n - 1) // 2 + 1, n // 2 + 1])
+            med = 0.5 * float(lo + hi)
+        else:
+            med = float(np.median(sub.astype(np.float32)))
+        return 128.0 / med if med > 1.0 else None
+
+    def _tracking_grey(
+        self, image: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(grey, grey8)`` of a tracking frame: grey8 the full uint8 frame for the KLT
+        (``clip(grey, 0, 255)`` truncated), grey the float32 image of :meth:`_grey` inside the
+        box's projected bounding box at ``cMo`` grown by the edge search reach (what the
+        moving edges of a single tracking pass read), zero elsewhere; the whole frame with
+        several passes or when the box is not in front of the camera."""
+        g8 = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
+        gain = self._light_gain(g8)
+        if g8.dtype != np.uint8:
+            grey = self._grey(image)
+            return grey, np.clip(grey, 0, 255).astype(np.uint8)
+        levels = np.arange(256, dtype=np.float32)
+        if gain is not None:
+            levels *= gain
+        lut8 = np.clip(levels, 0, 255).astype(np.uint8)
+        grey8 = g8 if gain is None else cv2.LUT(g8, lut8)
+        reach = max(self.config.track_ranges) + self.config.moving_edges.mask_size // 2 + 3
+        # a second pass searches from the first pass's pose: no bound on where it reads
+        one_pass = len(self.config.track_ranges) == 1
+        roi = self._box_roi(cMo, K, g8.shape, reach) if one_pass else None
+        if roi is None:
+            grey = g8.astype(np.float32)
+            if gain is not None:
+                grey *= gain
+            return grey, grey8
+        y0, y1, x0, x1 = roi
+        grey = np.zeros(g8.shape, np.float32)
+        grey[y0:y1, x0:x1] = g8[y0:y1, x0:x1]
+        if gain is not None:
+            grey[y0:y1, x0:x1] *= gain
+        return grey, grey8
+
+    def _box_roi(
+        self, cMo: np.ndarray, K: CameraIntrinsics, shape: tuple[int, ...], margin: int
+    ) -> tuple[int, int, int, int] | None:
+        """``(y0, y1, x0, x1)`` [px] bounding box of the 8 projected box corners at ``cMo``
+        grown by ``margin`` and clipped to the image (a point of the box projects inside it),
+        None when a corner is not in front of the camera or the pose is not finite."""
+        cX = self.model.points @ cMo[:3, :3].T + cMo[:3, 3]
+        if not np.all(np.isfinite(cX)) or np.any(cX[:, 2] <= 1e-3):
+            return None
+        uv = K.project(cX)
+        lo = np.floor(uv.min(axis=0)).astype(int) - margin
+        hi = np.ceil(uv.max(axis=0)).astype(int) + margin + 1
+        H, W = shape[:2]
+        x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
+        x1, y1 = min(int(hi[0]), W), min(int(hi[1]), H)
+        return y0, max(y1, y0), x0, max(x1, x0)
+
+    def _hsv(self, image: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics) -> np.ndarray:
+        """HSV of ``image`` where :meth:`BoxDetector.hue_agreement` samples at ``cMo`` (the
+        box's projected bounding box, 2 px margin), zero elsewhere; the whole frame when the
+        box is not in front of the camera."""
+        roi = self._box_roi(cMo, K, image.shape, 2)
+        if roi is None:
+            return cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
+        y0, y1, x0, x1 = roi
+        hsv = np.zeros_like(image)
+        if y1 > y0 and x1 > x0:
+            hsv[y0:y1, x0:x1] = cv2.cvtColor(
+                np.ascontiguousarray(image[y0:y1, x0:x1]), cv2.COLOR_RGB2HSV
+            )
+        return hsv
 
     def _fit(
         self,
@@ -355,8 +436,8 @@ class BoxTracker:
     ) -> BoxObservation:
         cfg = self.config
         K = intrinsics
-        grey = self._grey(image)
         if self.cMo is None:
+            grey = self._grey(image)
             if stamp < self._retry_at - 1e-9:
                 return self._observation(
                     "lost",
@@ -366,22 +447,26 @@ class BoxTracker:
                     stamp,
                 )
             return self._initialise(image, grey, K, stamp, "no pose yet")
-        grey8 = np.clip(grey, 0, 255).astype(np.uint8)
+        grey, grey8 = self._tracking_grey(image, self.cMo, K)
         use_klt = cfg.use_klt and self.klt.track(grey8) > 0
         fit = self._fit(grey, self.cMo, K, cfg.track_ranges, use_klt, self._contrast)
         # the colours must still be where the pose puts the faces (catches a wrong lock)
-        hue = self.detector.hue_agreement(cv2.cvtColor(image, cv2.COLOR_RGB2HSV), fit.cMo, K)
+        hue = self.detector.hue_agreement(self._hsv(image, fit.cMo, K), fit.cMo, K)
         fit.quality = float(np.sqrt(fit.quality * hue))
         if fit.quality < cfg.quality_threshold or not np.all(np.isfinite(fit.cMo)):
             self.cMo = None
             return self._initialise(
-                image, grey, K, stamp, f"tracking quality {fit.quality:.2f} too low"
+                image, self._grey(image), K, stamp, f"tracking quality {fit.quality:.2f} too low"
             )
         dt, dr = pose_error(fit.cMo, self.cMo)
         if dr > cfg.max_jump_rotation or dt > cfg.max_jump_translation:
             self.cMo = None
             return self._initialise(
-                image, grey, K, stamp, f"pose jumped {np.degrees(dr):.0f} deg / {dt * 1000:.0f} mm"
+                image,
+                self._grey(image),
+                K,
+                stamp,
+                f"pose jumped {np.degrees(dr):.0f} deg / {dt * 1000:.0f} mm",
             )
         self.cMo = fit.cMo
         self._contrast.update(fit.sites.line_contrast)
