@@ -32,8 +32,10 @@ Levenberg-Marquardt damping ``mu`` (0 gives Gauss-Newton). An optional prior
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from core.camera import CameraIntrinsics
@@ -174,8 +176,10 @@ def tukey_weights(r: np.ndarray, min_sigma: float) -> np.ndarray:
     med = _median(r)
     sigma = max(1.4826 * _median(np.abs(r - med)), min_sigma)
     z = (r - med) / (TUKEY_C * sigma)
-    w = (1.0 - z * z) ** 2
-    w[np.abs(z) >= 1.0] = 0.0
+    z *= z
+    w = 1.0 - z
+    w *= w
+    w[z >= 1.0] = 0.0  # |z| >= 1 exactly when z^2 >= 1 (rounding is monotonic)
     return w
 
 
@@ -214,23 +218,60 @@ class VVSResult:
     covariance: np.ndarray  # (6, 6) (L^T W L)^-1 sigma^2 [m^2, rad^2]
 
 
+def _twist_inverse(v: list[float]) -> np.ndarray:
+    """(4, 4) ``exp([v])^-1`` of the twist ``v = (v, w)`` [m, rad] (as :func:`exp_se3`, in
+    scalar arithmetic: ``R = I + a W + b W^2``, ``t = (I + b W + c W^2) v``, the inverse
+    ``(R^T, -R^T t)``; ``W^2 = w w^T - th^2 I``)."""
+    vx, vy, vz, wx, wy, wz = v
+    th2 = wx * wx + wy * wy + wz * wz
+    th = math.sqrt(th2)
+    if th < 1e-8:
+        a, b, c = 1.0, 0.5, 1.0 / 6.0
+    else:
+        sn = math.sin(th)
+        a, b, c = sn / th, (1.0 - math.cos(th)) / th2, (th - sn) / (th2 * th)
+    xx, yy, zz = wx * wx - th2, wy * wy - th2, wz * wz - th2  # diagonal of W^2
+    xy, xz, yz = wx * wy, wx * wz, wy * wz
+    r00, r01, r02 = 1.0 + b * xx, -a * wz + b * xy, a * wy + b * xz
+    r10, r11, r12 = a * wz + b * xy, 1.0 + b * yy, -a * wx + b * yz
+    r20, r21, r22 = -a * wy + b * xz, a * wx + b * yz, 1.0 + b * zz
+    tx = (1.0 + c * xx) * vx + (-b * wz + c * xy) * vy + (b * wy + c * xz) * vz
+    ty = (b * wz + c * xy) * vx + (1.0 + c * yy) * vy + (-b * wx + c * yz) * vz
+    tz = (-b * wy + c * xz) * vx + (b * wx + c * yz) * vy + (1.0 + c * zz) * vz
+    return np.array(
+        [
+            [r00, r10, r20, -(r00 * tx + r10 * ty + r20 * tz)],
+            [r01, r11, r21, -(r01 * tx + r11 * ty + r21 * tz)],
+            [r02, r12, r22, -(r02 * tx + r12 * ty + r22 * tz)],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
+
+
+_REL_FLOOR = 1e-9  # damping floor of the normal equations, relative to trace(H) / 6
+
+
 def _damped_step(
     H: np.ndarray, g: np.ndarray, depth: float, config: VVSConfig
-) -> np.ndarray | None:
+) -> list[float] | None:
     """(6,) Levenberg-Marquardt step ``v = -lambda (H + mu diag(H))^-1 g`` scaled into the
     trust region (at most ``max_step_rotation`` [rad] and ``max_step_translation * depth``
     [m]); None when the system is singular."""
-    A = H + config.mu * np.diag(np.diag(H)) + 1e-12 * np.eye(6)
-    try:
-        v = -config.lambda_gain * np.linalg.solve(A, g)
-    except np.linalg.LinAlgError:
+    A = H + config.mu * np.diag(np.diag(H)) if config.mu else H.copy()
+    # a floor relative to the mean eigenvalue (as ViSP's pseudo-inverse cuts singular values
+    # relative to the largest): a direction the features do not observe gets no step driven
+    # by rounding noise up to the trust region; it leaves the fixed point where it was
+    A.flat[::7] += 1e-12 + _REL_FLOOR / 6.0 * float(H.trace())
+    ok, x = cv2.solve(A, g, flags=cv2.DECOMP_LU)
+    if not ok:
         return None
+    v = (-config.lambda_gain * x[:, 0]).tolist()
     scale = max(
-        float(np.linalg.norm(v[3:])) / config.max_step_rotation,
-        float(np.linalg.norm(v[:3])) / (config.max_step_translation * depth),
+        math.sqrt(v[3] ** 2 + v[4] ** 2 + v[5] ** 2) / config.max_step_rotation,
+        math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) / (config.max_step_translation * depth),
         1.0,
     )
-    return v / scale
+    return [x / scale for x in v]
 
 
 def _residual_statistics(
@@ -240,12 +281,91 @@ def _residual_statistics(
     wsum = float(we.sum() + 2 * wk.sum())
     ss = float((we * re**2).sum() + (np.repeat(wk, 2) * rk**2).sum())
     rms = float(np.sqrt(ss / wsum)) if wsum > 0 else float("inf")
-    try:
-        with np.errstate(invalid="ignore", over="ignore"):
-            cov = np.linalg.inv(H + 1e-12 * np.eye(6)) * min(max(rms, 1e-3), 1e6) ** 2
-    except np.linalg.LinAlgError:
-        cov = np.full((6, 6), np.inf)
-    return rms, cov
+    ok, Hinv = cv2.invert(H + 1e-12 * np.eye(6), flags=cv2.DECOMP_LU)
+    if not ok or not np.all(np.isfinite(Hinv)):
+        return rms, np.full((6, 6), np.inf)
+    return rms, Hinv * min(max(rms, 1e-3), 1e6) ** 2
+
+
+def _line_runs(P0: np.ndarray, P1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(starts (L,), lid (N,))``: the runs of consecutive sites sharing a model line
+    (equal ``P0`` and ``P1`` rows) and each site's run."""
+    n = len(P0)
+    new = np.empty(n, dtype=bool)
+    new[0] = True
+    new[1:] = np.any(P0[1:] != P0[:-1], axis=1) | np.any(P1[1:] != P1[:-1], axis=1)
+    starts = np.flatnonzero(new)
+    return starts, np.cumsum(new) - 1
+
+
+def _projection_matrix(K: CameraIntrinsics) -> np.ndarray:
+    """(9, 14) ``C`` with ``f C = (u, v, L_u row 0, L_u row 1)`` for the features
+    ``f = (1/Z, x/Z, y/Z, x y, x^2, y^2, 1, x, y)`` of a point (:func:`point_interaction`)."""
+    px, py = K.px, K.py
+    C = np.zeros((9, 14))
+    C[7, 0], C[6, 0] = px, K.u0  # u = px x + u0
+    C[8, 1], C[6, 1] = py, K.v0  # v = py y + v0
+    # row u: px (-1/Z, 0, x/Z, x y, -(1 + x^2), y)
+    C[0, 2], C[1, 4], C[3, 5], C[6, 6], C[4, 6], C[8, 7] = -px, px, px, -px, -px, px
+    # row v: py (0, -1/Z, y/Z, 1 + y^2, -x y, -x)
+    C[0, 9], C[2, 10], C[6, 11], C[5, 11], C[3, 12], C[7, 13] = -py, py, py, py, -py, -py
+    return C
+
+
+def _project_points(cX: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (M, 2) and interaction matrices (M, 2, 6) of camera-frame points ``cX``
+    (M, 3) [m] in one product with ``C`` of :func:`_projection_matrix`."""
+    M = len(cX)
+    F = np.empty((M, 9))
+    iz = 1.0 / cX[:, 2]
+    xy = cX[:, :2] * iz[:, None]
+    F[:, 0] = iz
+    F[:, 1:3] = xy * iz[:, None]
+    F[:, 3] = xy[:, 0] * xy[:, 1]
+    F[:, 4:6] = xy * xy
+    F[:, 6] = 1.0
+    F[:, 7:9] = xy
+    out = F @ C
+    return out[:, :2], out[:, 2:].reshape(M, 2, 6)
+
+
+def _line_jacobians(
+    uv: np.ndarray, L: np.ndarray, nl: int, ref: np.ndarray, jacobian: bool = True
+) -> np.ndarray:
+    """Lines through projected ends ``a_l = uv[2 l]``, ``b_l = uv[2 l + 1]`` [px] with the
+    ends' interaction matrices ``L[:2 nl]`` (2 nl, 2, 6), in that order.
+
+    Returns ``[D | q]`` (nl, 3, 7) (only ``q`` filled unless ``jacobian``): a pixel ``m`` is
+    at the signed distance ``r = q . h`` [px] of its line, ``h = (m - ref, 1)``, ``ref``
+    (nl, 2) [px] a fixed point per line (it keeps the moments small), and ``dr/dv = h^T D``.
+    With ``u = b - a``, ``l = |u|``, ``t = u / l``, ``n = J t``, ``a' = a - ref``:
+    ``q = (n, -n . a')``. The normal turns by ``dn = -t n^T (db - da) / l``, so with
+    ``n_a = n^T L_a``, ``n_b = n^T L_b`` (6,) and ``lambda = (m - a) . t / l = p . h``,
+    ``p = (t, -a' . t) / l``, the site moves as the ends interpolated at ``lambda``:
+    ``dr = -(n_a + lambda (n_b - n_a))``, i.e. ``D = -p (n_b - n_a)^T - e_3 n_a^T``.
+    """
+    ab = uv[: 2 * nl].reshape(nl, 2, 2)
+    a = ab[:, 0] - ref
+    u = ab[:, 1] - ab[:, 0]
+    il = 1.0 / np.sqrt(np.maximum((u * u).sum(axis=1), 1e-18))
+    tn = np.empty((nl, 2, 2))  # rows t, n
+    tn[:, 0] = u * il[:, None]
+    tn[:, 1, 0] = -tn[:, 0, 1]
+    tn[:, 1, 1] = tn[:, 0, 0]
+    pq = np.empty((nl, 2, 3))  # rows p l, q
+    pq[:, :, :2] = tn
+    pq[:, :, 2] = -(tn * a[:, None, :]).sum(axis=2)
+    Dq = np.empty((nl, 3, 7))
+    Dq[:, :, 6] = pq[:, 1]
+    if jacobian:
+        nab = (tn[:, 1, None, :, None] * L[: 2 * nl].reshape(nl, 2, 2, 6)).sum(axis=2)
+        np.multiply(
+            (pq[:, 0] * -il[:, None])[:, :, None],
+            (nab[:, 1] - nab[:, 0])[:, None, :],
+            out=Dq[:, :, :6],
+        )
+        Dq[:, 2, :6] -= nab[:, 0]
+    return Dq
 
 
 def solve_pose(
@@ -258,7 +378,15 @@ def solve_pose(
     klt_m: np.ndarray | None = None,
     config: VVSConfig | None = None,
 ) -> VVSResult:
-    """Robust Gauss-Newton / Levenberg-Marquardt VVS from ``cMo0`` on edges and KLT points."""
+    """Robust Gauss-Newton / Levenberg-Marquardt VVS from ``cMo0`` on edges and KLT points.
+
+    The edge sites of one model line share its projected ends: per line ``l`` the residual
+    is ``r_i = q_l . h_i`` with ``h_i = (m_i - ref_l, 1)`` and the Jacobian ``h_i^T D_l``
+    (:func:`_line_jacobians`), so ``L^T W L`` and ``L^T W r`` are, with the weighted
+    moments ``S_l = sum_i w_i h_i h_i^T``, the blocks of ``sum_l [D_l | q_l]^T S_l
+    [D_l | q_l]`` (the same normal equations as stacking :func:`edge_residuals`; the KLT
+    rows ``[L | r]`` add theirs). Sites of one line must be consecutive (else a line counts
+    as several, which is still exact)."""
     cfg = config or VVSConfig()
     ne = 0 if edge_m is None else len(edge_m)
     nk = 0 if klt_m is None else len(klt_m)
@@ -270,48 +398,68 @@ def solve_pose(
     H = np.eye(6)
     it = 0
     wp = np.array([cfg.prior_translation] * 3 + [cfg.prior_rotation] * 3)
+    prior = bool(wp.any())
     acc = np.zeros(6)  # accumulated twist from the start pose (first order)
+    # per solve: the sites' lines (runs), their moments' vectors h, the points to project
+    starts, lid = _line_runs(edge_P0, edge_P1) if ne else (np.zeros(0, int), np.zeros(0, int))
+    nl = len(starts)
+    ref = edge_m[starts] if ne else np.zeros((0, 2))  # type: ignore[index]
+    h = np.ones((ne, 3))
+    if ne:
+        h[:, :2] = edge_m - ref[lid]  # type: ignore[operator]
+    hh = (h[:, :, None] * h[:, None, :]).reshape(ne, 9)
+    ends = np.empty((nl, 2, 3))
+    if ne:
+        ends[:, 0] = edge_P0[starts]  # type: ignore[index]
+        ends[:, 1] = edge_P1[starts]  # type: ignore[index]
+    X = np.concatenate([ends.reshape(-1, 3), np.zeros((0, 3)) if klt_X is None else klt_X])
+    C = _projection_matrix(K)
+    Jk = np.empty((2 * nk, 7))  # KLT rows [L | r]
+
+    def project(jacobian: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixels and interaction matrices of ``X`` (line ends a, b interleaved, then the
+        KLT anchors) at ``cMo``, and the lines' ``[D | q]`` (:func:`_line_jacobians`)."""
+        uv, L = _project_points(X @ cMo[:3, :3].T + cMo[:3, 3], C)
+        return uv, L, _line_jacobians(uv, L, nl, ref, jacobian)
+
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007
-        rows, jacs, ws = [], [], []
-        if ne:
-            re, Je = edge_residuals(cMo, edge_P0, edge_P1, edge_m, K)  # type: ignore[arg-type]
-            we = tukey_weights(re, cfg.min_sigma_edge)
-            rows.append(re)
-            jacs.append(Je)
-            ws.append(we)
-        if nk:
-            rk, Jk = point_residuals(cMo, klt_X, klt_m, K)  # type: ignore[arg-type]
-            wk2 = tukey_weights(rk, cfg.min_sigma_klt).reshape(-1, 2).min(axis=1)
-            wk = wk2
-            rows.append(rk)
-            jacs.append(Jk)
-            ws.append(cfg.klt_weight * np.repeat(wk2, 2))
-        if not rows:
+        if not ne and not nk:
             break
-        r = np.concatenate(rows)
-        J = np.concatenate(jacs)
-        w = np.concatenate(ws)
-        JW = J * w[:, None]
-        H = JW.T @ J
-        g = JW.T @ r
-        if wp.any():
+        uv, L, Dq = project()
+        Ha = np.zeros((7, 7))
+        if ne:
+            re = (h * Dq[lid, :, 6]).sum(axis=1)
+            we = tukey_weights(re, cfg.min_sigma_edge)
+            S = np.add.reduceat(hh * we[:, None], starts).reshape(nl, 3, 3)
+            Ha = Dq.reshape(-1, 7).T @ (S @ Dq).reshape(-1, 7)
+        if nk:
+            rk = (uv[2 * nl :] - klt_m).reshape(-1)
+            Jk[:, :6] = L[2 * nl :].reshape(-1, 6)
+            Jk[:, 6] = rk
+            wk = tukey_weights(rk, cfg.min_sigma_klt).reshape(-1, 2).min(axis=1)
+            Ha = Ha + (Jk * (cfg.klt_weight * np.repeat(wk, 2))[:, None]).T @ Jk
+        H, g = Ha[:6, :6], Ha[:6, 6:]
+        if prior:
             # Tikhonov prior E_p = sum wp (delta)^2 on the motion from the start pose: it keeps
             # weakly observed directions (the yaw of a face seen head-on) where they were
             H = H + np.diag(wp)
-            g = g + wp * acc
+            g = g + (wp * acc)[:, None]
         v = _damped_step(H, g, max(float(cMo[2, 3]), 1e-3), cfg)
         if v is None:
             break
-        acc = acc + v
-        cMo = apply_twist(cMo, v)
-        if float(np.linalg.norm(v)) < cfg.stop_twist:
+        if prior:
+            acc = acc + v
+        cMo = _twist_inverse(v) @ cMo
+        if math.sqrt(sum(x * x for x in v)) < cfg.stop_twist:
             break
     # Final residuals at the returned pose.
-    if ne:
-        re, _ = edge_residuals(cMo, edge_P0, edge_P1, edge_m, K)  # type: ignore[arg-type]
-    if nk:
-        rk, _ = point_residuals(cMo, klt_X, klt_m, K)  # type: ignore[arg-type]
-    rms, cov = _residual_statistics(we, re, wk, rk, H)
+    if ne or nk:
+        uv, _, Dq = project(jacobian=False)
+        if ne:
+            re = (h * Dq[lid, :, 6]).sum(axis=1)
+        if nk:
+            rk = (uv[2 * nl :] - klt_m).reshape(-1)
+    rms, cov = _residual_statistics(we, re, wk, rk, np.ascontiguousarray(H))
     return VVSResult(
         cMo=cMo,
         edge_weights=we,

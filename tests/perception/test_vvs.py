@@ -135,3 +135,33 @@ def test_solve_pose_recovers_truth_with_outliers() -> None:
     res0 = solve_pose(cMo0, K, P0, P1, exact, config=VVSConfig(max_iterations=5))
     dt0, dr0 = pose_error(res0.cMo, cMo)
     assert dt0 < 1e-9 and dr0 < 1e-9
+
+
+def test_line_moments_give_the_stacked_normal_equations() -> None:
+    """Per-line moments (solve_pose's path): residuals and Jacobians equal the site-by-site
+    edge_residuals, and the twist inverse equals apply_twist."""
+    from perception.vvs import _line_jacobians, _project_points, _projection_matrix, _twist_inverse
+
+    rng = np.random.default_rng(5)
+    cMo = _pose(rng)
+    A, B = _box_lines()
+    lid = np.repeat(np.arange(12), 7)
+    m = rng.uniform(60, 260, (len(lid), 2))
+    r0, J0 = edge_residuals(cMo, A[lid], B[lid], m, K)
+    ends = np.stack([A, B], axis=1).reshape(-1, 3)
+    uv, L = _project_points(ends @ cMo[:3, :3].T + cMo[:3, 3], _projection_matrix(K))
+    ref = m[::7]
+    Dq = _line_jacobians(uv, L, 12, ref)
+    q, D = Dq[:, :, 6], Dq[:, :, :6]
+    np.testing.assert_array_equal(_line_jacobians(uv, L, 12, ref, jacobian=False)[:, :, 6], q)
+    h = np.ones((len(lid), 3))
+    h[:, :2] = m - ref[lid]
+    np.testing.assert_allclose((h * q[lid]).sum(axis=1), r0, atol=1e-9)
+    np.testing.assert_allclose(np.einsum("ni,nij->nj", h, D[lid]), J0, atol=1e-9 * np.abs(J0).max())
+    for _ in range(5):
+        v = rng.normal(0, 0.3, 6)
+        np.testing.assert_allclose(
+            _twist_inverse(v.tolist()) @ cMo, apply_twist(cMo, v), atol=1e-12
+        )
+    v = np.r_[1e-4, -2e-4, 3e-4, 1e-10, -2e-10, 1e-10]
+    np.testing.assert_allclose(_twist_inverse(v.tolist()) @ cMo, apply_twist(cMo, v), atol=1e-15)
