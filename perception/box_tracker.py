@@ -67,7 +67,9 @@ class BoxTrackerConfig:
 
     moving_edges: MovingEdgeConfig = field(default_factory=MovingEdgeConfig)
     klt: KltConfig = field(default_factory=KltConfig)
-    vvs: VVSConfig = field(default_factory=VVSConfig)
+    # stop at steps below 0.1 mm / 0.1 mrad: the VVS converges ~10x per iteration, so the
+    # pose is then within ~0.01 mm of where 1e-5 would stop, one iteration earlier
+    vvs: VVSConfig = field(default_factory=lambda: VVSConfig(stop_twist=1e-4))
     detector: BoxDetectorConfig = field(default_factory=BoxDetectorConfig)
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
     use_klt: bool = True
