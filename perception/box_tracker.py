@@ -227,14 +227,16 @@ class BoxTracker:
         grown by ``margin`` and clipped to the image (a point of the box projects inside it),
         None when a corner is not in front of the camera or the pose is not finite."""
         cX = self.model.points @ cMo[:3, :3].T + cMo[:3, 3]
-        if not np.all(np.isfinite(cX)) or np.any(cX[:, 2] <= 1e-3):
+        z = cX[:, 2]
+        if not z.min() > 1e-3 or not np.isfinite(cX).all():
             return None
-        uv = K.project(cX)
-        lo = np.floor(uv.min(axis=0)).astype(int) - margin
-        hi = np.ceil(uv.max(axis=0)).astype(int) + margin + 1
+        x = cX[:, 0] / z
+        y = cX[:, 1] / z
         H, W = shape[:2]
-        x0, y0 = max(int(lo[0]), 0), max(int(lo[1]), 0)
-        x1, y1 = min(int(hi[0]), W), min(int(hi[1]), H)
+        x0 = max(math.floor(K.px * float(x.min()) + K.u0) - margin, 0)
+        x1 = min(math.ceil(K.px * float(x.max()) + K.u0) + margin + 1, W)
+        y0 = max(math.floor(K.py * float(y.min()) + K.v0) - margin, 0)
+        y1 = min(math.ceil(K.py * float(y.max()) + K.v0) + margin + 1, H)
         return y0, max(y1, y0), x0, max(x1, x0)
 
     def _hsv(self, image: np.ndarray, cMo: np.ndarray, K: CameraIntrinsics) -> np.ndarray:
@@ -283,7 +285,9 @@ class BoxTracker:
                     prior_translation=self.config.track_prior_translation,
                     prior_rotation=self.config.track_prior_rotation,
                 )
-            res = solve_pose(cMo, K, sites.P0, sites.P1, sites.points, kx, km, vcfg)
+            res = solve_pose(
+                cMo, K, sites.P0, sites.P1, sites.points, kx, km, vcfg, edge_line=sites.line
+            )
             cMo = res.cMo
             used = sites
             contrast = {**contrast, **sites.line_contrast}

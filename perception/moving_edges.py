@@ -259,40 +259,47 @@ def _mask_response(
 
 
 def _valid_candidates(
-    sgn: np.ndarray, lid: np.ndarray, nl: int, E: np.ndarray, cfg: MovingEdgeConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(valid (N, 2R+1), cnt (L,))``: candidates with the model's polarity, local maxima
-    above the likelihood threshold and, where the line's contrast ``E`` is known, inside
-    the contrast tolerance; a line the tolerance kills falls back to the polarity test
-    alone (the contrast is re-learnt). ``cnt``: sites per line (at least 1)."""
+    sgn: np.ndarray,
+    lid: np.ndarray,
+    nl: int,
+    E_line: np.ndarray,
+    cnt: np.ndarray,
+    cfg: MovingEdgeConfig,
+) -> np.ndarray:
+    """(N, 2R+1) candidates with the model's polarity, local maxima above the likelihood
+    threshold and, where the line's contrast ``E_line`` (L,) is known (not NaN), inside the
+    contrast tolerance; a line the tolerance kills falls back to the polarity test alone
+    (the contrast is re-learnt). ``cnt`` (L,): sites per line (at least 1)."""
     peak = sgn > cfg.likelihood_threshold
     peak[:, 1:] &= sgn[:, 1:] >= sgn[:, :-1]
     peak[:, :-1] &= sgn[:, :-1] >= sgn[:, 1:]
-    tol = peak & ~np.isnan(E)[:, None]
+    known = ~np.isnan(E_line)
+    if not known.any():
+        return peak
+    E = E_line[lid][:, None]
     with np.errstate(invalid="ignore"):
-        tol &= (sgn >= (1 - cfg.mu1) * E[:, None]) & (sgn <= (1 + cfg.mu2) * E[:, None])
-    unknown = np.isnan(E)
-    use_tol = ~unknown
-    valid = np.where(unknown[:, None], peak, tol)
+        ok = (sgn >= (1 - cfg.mu1) * E) & (sgn <= (1 + cfg.mu2) * E)
+    ok |= ~known[lid][:, None]
+    valid = peak & ok
     # per line: fall back to the polarity test alone if the tolerance kills the line
-    cnt = np.maximum(np.bincount(lid, minlength=nl), 1)
     frac_tol = np.bincount(lid, valid.any(axis=1), minlength=nl) / cnt
     frac_peak = np.bincount(lid, peak.any(axis=1), minlength=nl) / cnt
-    has_tol = np.bincount(lid, use_tol, minlength=nl) > 0
     relearn = (
-        has_tol & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
+        known & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
     )
-    return np.where(relearn[lid][:, None], peak, valid), cnt
+    if relearn.any():
+        back = relearn[lid]
+        valid[back] = peak[back]
+    return valid
 
 
-def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
+def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int, rows: np.ndarray) -> np.ndarray:
     """(N,) [px] offset along the normal of the chosen candidate, refined by a parabola
-    through its neighbours (none at the ends of the search range)."""
-    N = len(sgn)
+    through its neighbours (none at the ends of the search range); ``rows = arange(N)``."""
     kk = np.clip(best, 1, 2 * R_ - 1)
-    y0 = sgn[np.arange(N), kk - 1]
-    y1 = sgn[np.arange(N), kk]
-    y2 = sgn[np.arange(N), kk + 1]
+    y0 = sgn[rows, kk - 1]
+    y1 = sgn[rows, kk]
+    y2 = sgn[rows, kk + 1]
     den = y0 - 2 * y1 + y2
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
@@ -300,19 +307,21 @@ def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
     return best - R_ + delta
 
 
-def _line_medians(lid: np.ndarray, chosen: np.ndarray, keep: np.ndarray, keys: list) -> dict:
+def _line_medians(
+    lid: np.ndarray, chosen: np.ndarray, keep: np.ndarray, keys: list, nl: int
+) -> dict:
     """Line key -> median of the chosen contrasts of its kept sites."""
     if not keep.any():
         return {}
     # per-line median of the chosen contrasts: sort by (line, value), take the middle
     kl, kv = lid[keep], chosen[keep]
-    order = np.lexsort((kv, kl))
-    kl, kv = kl[order], kv[order]
-    ids, start, count = np.unique(kl, return_index=True, return_counts=True)
-    lo = start + (count - 1) // 2
-    hi = start + count // 2
-    med = 0.5 * (kv[lo] + kv[hi])
-    return {keys[i]: float(v) for i, v in zip(ids, med)}
+    kv = kv[np.lexsort((kv, kl))]
+    count = np.bincount(kl, minlength=nl)
+    ids = np.flatnonzero(count)
+    count = count[ids]
+    start = np.cumsum(count) - count
+    med = 0.5 * (kv[start + (count - 1) // 2] + kv[start + count // 2])
+    return {keys[i]: v for i, v in zip(ids.tolist(), med.tolist())}
 
 
 def track_lines(
@@ -337,23 +346,26 @@ def track_lines(
     if sites is None:
         return _empty(0, 0, {})
     p, lid = sites
-    n_lines = len(np.unique(lid))
+    per_line = np.bincount(lid, minlength=nl)
+    n_lines = int(np.count_nonzero(per_line))
+    cnt = np.maximum(per_line, 1)
     nrm = proj.n[lid]
     N = len(p)
+    rows = np.arange(N)
     resp = _mask_response(grey, p, nrm, proj.tdir[lid], R_, half)
     sgn = resp * ls.polarity[lid][:, None]
     keys = ls.keys
     expected_contrast = expected_contrast or {}
-    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
-    valid, cnt = _valid_candidates(sgn, lid, nl, E_line[lid], cfg)
-    score = np.where(valid, sgn, -np.inf)
-    best = np.argmax(score, axis=1)
-    found = np.isfinite(score[np.arange(N), best])
-    meas = p + _subpixel_offset(sgn, best, R_)[:, None] * nrm
+    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys])
+    valid = _valid_candidates(sgn, lid, nl, E_line, cnt, cfg)
+    best = np.argmax(np.where(valid, sgn, -np.inf), axis=1)
+    found = valid.any(axis=1)
+    meas = p + _subpixel_offset(sgn, best, R_, rows)[:, None] * nrm
     # good-moving test per line
     frac_found = np.bincount(lid, found, minlength=nl) / cnt
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
-    line_contrast = _line_medians(lid, sgn[np.arange(N), best], keep, keys)
+    chosen = sgn[rows, best]
+    line_contrast = _line_medians(lid, chosen, keep, keys, nl)
     if not keep.any():
         return _empty(N, n_lines, line_contrast)
     idx = np.nonzero(keep)[0]
@@ -362,7 +374,7 @@ def track_lines(
         P0=proj.P0[lid[idx]],
         P1=proj.P1[lid[idx]],
         line=lid[idx],
-        contrast=sgn[idx, best[idx]],
+        contrast=chosen[idx],
         n_expected=N,
         n_lines=n_lines,
         line_contrast=line_contrast,

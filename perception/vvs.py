@@ -377,8 +377,12 @@ def solve_pose(
     klt_X: np.ndarray | None = None,
     klt_m: np.ndarray | None = None,
     config: VVSConfig | None = None,
+    edge_line: np.ndarray | None = None,
 ) -> VVSResult:
     """Robust Gauss-Newton / Levenberg-Marquardt VVS from ``cMo0`` on edges and KLT points.
+
+    ``edge_line`` (N,): an id of each site's model line (e.g. ``EdgeSites.line``); None:
+    the lines are told apart by their end points.
 
     The edge sites of one model line share its projected ends: per line ``l`` the residual
     is ``r_i = q_l . h_i`` with ``h_i = (m_i - ref_l, 1)`` and the Jacobian ``h_i^T D_l``
@@ -401,7 +405,15 @@ def solve_pose(
     prior = bool(wp.any())
     acc = np.zeros(6)  # accumulated twist from the start pose (first order)
     # per solve: the sites' lines (runs), their moments' vectors h, the points to project
-    starts, lid = _line_runs(edge_P0, edge_P1) if ne else (np.zeros(0, int), np.zeros(0, int))
+    if not ne:
+        starts, lid = np.zeros(0, int), np.zeros(0, int)
+    elif edge_line is not None:
+        new = np.empty(ne, dtype=bool)
+        new[0] = True
+        np.not_equal(edge_line[1:], edge_line[:-1], out=new[1:])
+        starts, lid = np.flatnonzero(new), np.cumsum(new) - 1
+    else:
+        starts, lid = _line_runs(edge_P0, edge_P1)  # type: ignore[arg-type]
     nl = len(starts)
     ref = edge_m[starts] if ne else np.zeros((0, 2))  # type: ignore[index]
     h = np.ones((ne, 3))
