@@ -61,6 +61,15 @@ def _symmetries() -> list[np.ndarray]:
 _SYMMETRIES = _symmetries()
 
 
+def _jump(cMo: np.ndarray, cMo_ref: np.ndarray) -> tuple[float, float]:
+    """``(|t - t_ref| [m], angle of R_ref^T R [rad])``: :func:`core.frames.pose_error`'s
+    translation and rotation errors (the same to rounding) from the trace,
+    ``angle = acos((tr(R_ref^T R) - 1) / 2)``."""
+    tr = float(np.einsum("ij,ij->", cMo_ref[:3, :3], cMo[:3, :3]))
+    d = cMo[:3, 3] - cMo_ref[:3, 3]
+    return math.sqrt(float(d @ d)), math.acos(min(1.0, max(-1.0, 0.5 * (tr - 1.0))))
+
+
 @dataclass(frozen=True)
 class BoxTrackerConfig:
     """Box tracker settings (thesis appendix A.4 inside ``moving_edges`` and ``klt``)."""
@@ -150,6 +159,12 @@ class BoxTracker:
         self.detector = BoxDetector(self.model, self.config.detector)
         self.klt = KltTracker(self.model, self.config.klt)
         self.photometric = PhotometricAligner(self.model, self.config.photometric)
+        # the VVS of a tracking pass with KLT points or learnt contrasts: the tracking priors
+        self._track_vvs = replace(
+            self.config.vvs,
+            prior_translation=self.config.track_prior_translation,
+            prior_rotation=self.config.track_prior_rotation,
+        )
         self.last: BoxObservation | None = None
         self.reset()
 
@@ -278,13 +293,7 @@ class BoxTracker:
             km = self.klt.points.astype(float) if kx is not None else None
             if sites.n_found < 6 and kx is None:
                 break
-            vcfg = self.config.vvs
-            if use_klt or contrast:
-                vcfg = replace(
-                    vcfg,
-                    prior_translation=self.config.track_prior_translation,
-                    prior_rotation=self.config.track_prior_rotation,
-                )
+            vcfg = self._track_vvs if use_klt or contrast else self.config.vvs
             res = solve_pose(
                 cMo, K, sites.P0, sites.P1, sites.points, kx, km, vcfg, edge_line=sites.line
             )
@@ -464,7 +473,7 @@ class BoxTracker:
             return self._initialise(
                 image, self._grey(image), K, stamp, f"tracking quality {fit.quality:.2f} too low"
             )
-        dt, dr = pose_error(fit.cMo, self.cMo)
+        dt, dr = _jump(fit.cMo, self.cMo)
         if dr > cfg.max_jump_rotation or dt > cfg.max_jump_translation:
             self.cMo = None
             return self._initialise(

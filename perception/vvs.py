@@ -161,10 +161,10 @@ def _median(x: np.ndarray) -> float:
     """Median of a 1-D array (``np.partition``, no NaN checks)."""
     n = len(x)
     h = n // 2
+    part = np.partition(x, h)
     if n % 2:
-        return float(np.partition(x, h)[h])
-    part = np.partition(x, (h - 1, h))
-    return 0.5 * float(part[h - 1] + part[h])
+        return float(part[h])
+    return 0.5 * float(part[:h].max() + part[h])  # the (h-1)-th is the largest below
 
 
 def tukey_weights(r: np.ndarray, min_sigma: float) -> np.ndarray:
@@ -281,8 +281,10 @@ def _residual_statistics(
     wsum = float(we.sum() + 2 * wk.sum())
     ss = float((we * re**2).sum() + (np.repeat(wk, 2) * rk**2).sum())
     rms = float(np.sqrt(ss / wsum)) if wsum > 0 else float("inf")
-    ok, Hinv = cv2.invert(H + 1e-12 * np.eye(6), flags=cv2.DECOMP_LU)
-    if not ok or not np.all(np.isfinite(Hinv)):
+    A = H.copy()
+    A.flat[::7] += 1e-12
+    ok, Hinv = cv2.invert(A, flags=cv2.DECOMP_LU)
+    if not ok:
         return rms, np.full((6, 6), np.inf)
     return rms, Hinv * min(max(rms, 1e-3), 1e6) ** 2
 
