@@ -8,13 +8,15 @@ its viewing ray with the plane ``n . X = d`` (in o) at the current pose:
     X_c = lambda K^-1 (u, v, 1)^T,   lambda = (n_c . P_c) / (n_c . K^-1 (u, v, 1)^T).
 
 Tracking: pyramidal Lucas-Kanade (``cv2.calcOpticalFlowPyrLK``) minimising eq. 5.3 over the
-window, checked forward-backward (a point tracked back must land within ``fb_threshold``).
+window, checked forward-backward (a point tracked back must land within ``fb_threshold``),
+on the region of the two frames around the points that the pyramid reads.
 When fewer than half of the seeded points remain the reference is renewed (eq. 5.6): all
 points are re-detected and re-anchored from the current pose.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -138,31 +140,45 @@ class KltTracker:
             return 0
         win = (cfg.window_size, cfg.window_size)
         crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
-        p0 = self.points.reshape(-1, 1, 2)
+        h, w = grey.shape
+        y0, y1, x0, x1 = self._support((h, w))
+        prev, cur = self._prev[y0:y1, x0:x1], grey[y0:y1, x0:x1]
+        off = np.array([x0, y0], np.float32)
+        p0 = (self.points - off).reshape(-1, 1, 2)
         p1, st, _ = cv2.calcOpticalFlowPyrLK(
-            self._prev, grey, p0, None, winSize=win, maxLevel=cfg.pyramid_levels, criteria=crit
+            prev, cur, p0, None, winSize=win, maxLevel=cfg.pyramid_levels, criteria=crit
         )
         ok = st.reshape(-1) == 1
         if ok.any():
             pb, stb, _ = cv2.calcOpticalFlowPyrLK(
-                grey,
-                self._prev,
-                p1,
-                None,
-                winSize=win,
-                maxLevel=cfg.pyramid_levels,
-                criteria=crit,
+                cur, prev, p1, None, winSize=win, maxLevel=cfg.pyramid_levels, criteria=crit
             )
             fb = np.linalg.norm((pb - p0).reshape(-1, 2), axis=1)
             ok &= (stb.reshape(-1) == 1) & (fb < cfg.fb_threshold)
-        h, w = grey.shape
-        q = p1.reshape(-1, 2)
+        q = p1.reshape(-1, 2) + off
         ok &= (q[:, 0] >= 0) & (q[:, 0] < w) & (q[:, 1] >= 0) & (q[:, 1] < h)
         self.points = q[ok].astype(np.float32)
         self.X = self.X[ok]
         self.face = self.face[ok]
         self._prev = grey
         return len(self.points)
+
+    def _support(self, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+        """``(y0, y1, x0, x1)`` [px] of the image region the pyramidal LK of the current
+        points reads: their bounding box grown by the window at the coarsest level plus the
+        pyramid filters' reach, ``(window + 3) 2^levels``, and 32 px of motion, the top-left
+        corner on a multiple of ``2^levels`` (the crop's pyramid samples the same pixels as
+        the frame's), clipped to the image ``shape`` (H, W)."""
+        cfg = self.config
+        step = 2**cfg.pyramid_levels
+        margin = (cfg.window_size + 3) * step + 32
+        lo = self.points.min(axis=0)
+        hi = self.points.max(axis=0)
+        x0 = max(math.floor(float(lo[0])) - margin, 0) // step * step
+        y0 = max(math.floor(float(lo[1])) - margin, 0) // step * step
+        x1 = min(math.ceil(float(hi[0])) + margin + 1, shape[1])
+        y1 = min(math.ceil(float(hi[1])) + margin + 1, shape[0])
+        return y0, y1, x0, x1
 
     def keep(self, mask: np.ndarray) -> None:
         """Keep only the points where ``mask`` (N,) is True (e.g. VVS inliers)."""
