@@ -293,13 +293,14 @@ def _valid_candidates(
     return valid
 
 
-def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int, rows: np.ndarray) -> np.ndarray:
+_NEIGHBOURS = np.array([-1, 0, 1])
+
+
+def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
     """(N,) [px] offset along the normal of the chosen candidate, refined by a parabola
-    through its neighbours (none at the ends of the search range); ``rows = arange(N)``."""
+    through its neighbours (none at the ends of the search range)."""
     kk = np.clip(best, 1, 2 * R_ - 1)
-    y0 = sgn[rows, kk - 1]
-    y1 = sgn[rows, kk]
-    y2 = sgn[rows, kk + 1]
+    y0, y1, y2 = np.take_along_axis(sgn, kk[:, None] + _NEIGHBOURS, axis=1).T
     den = y0 - 2 * y1 + y2
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
@@ -360,7 +361,7 @@ def track_lines(
     valid = _valid_candidates(sgn, lid, nl, E_line, cnt, cfg)
     best = np.argmax(np.where(valid, sgn, -np.inf), axis=1)
     found = valid.any(axis=1)
-    meas = p + _subpixel_offset(sgn, best, R_, rows)[:, None] * nrm
+    meas = p + _subpixel_offset(sgn, best, R_)[:, None] * nrm
     # good-moving test per line
     frac_found = np.bincount(lid, found, minlength=nl) / cnt
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)

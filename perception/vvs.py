@@ -167,12 +167,37 @@ def _median(x: np.ndarray) -> float:
     return 0.5 * float(part[:h].max() + part[h])  # the (h-1)-th is the largest below
 
 
+_SMALL = 8  # tukey_weights of at most this many residuals in scalar arithmetic (same values)
+
+
+def _median_list(x: list[float]) -> float:
+    """Median of a non-empty list (the same value as :func:`_median`)."""
+    s = sorted(x)
+    h = len(s) // 2
+    return s[h] if len(s) % 2 else 0.5 * (s[h - 1] + s[h])
+
+
+def _tukey_list(r: list[float], min_sigma: float) -> list[float]:
+    """:func:`tukey_weights` of a few residuals, operation for operation in floats."""
+    med = _median_list(r)
+    sigma = max(1.4826 * _median_list([abs(x - med) for x in r]), min_sigma)
+    c = TUKEY_C * sigma
+    out = []
+    for x in r:
+        z = (x - med) / c
+        z *= z
+        out.append(0.0 if z >= 1.0 else (1.0 - z) * (1.0 - z))
+    return out
+
+
 def tukey_weights(r: np.ndarray, min_sigma: float) -> np.ndarray:
     """Tukey biweight ``w = (1 - (r/c)^2)^2`` for ``|r| < c``, else 0, where
     ``c = 4.6851 sigma`` and ``sigma = max(1.4826 median|r - median r|, min_sigma)``
     (ViSP ``vpRobust``)."""
     if r.size == 0:
         return np.ones(0)
+    if r.size <= _SMALL:
+        return np.array(_tukey_list(r.tolist(), min_sigma))
     med = _median(r)
     sigma = max(1.4826 * _median(np.abs(r - med)), min_sigma)
     z = (r - med) / (TUKEY_C * sigma)

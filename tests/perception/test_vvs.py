@@ -165,3 +165,18 @@ def test_line_moments_give_the_stacked_normal_equations() -> None:
         )
     v = np.r_[1e-4, -2e-4, 3e-4, 1e-10, -2e-10, 1e-10]
     np.testing.assert_allclose(_twist_inverse(v.tolist()) @ cMo, apply_twist(cMo, v), atol=1e-15)
+
+
+def test_tukey_of_few_residuals_matches_the_array_path() -> None:
+    """Up to 8 residuals take a scalar path: the same weights to the last bit."""
+    from perception.vvs import TUKEY_C, _median
+
+    rng = np.random.default_rng(11)
+    for n in range(1, 9):
+        for _ in range(200):
+            r = rng.normal(0, rng.uniform(0.1, 5), n)
+            r[rng.random(n) < 0.2] *= 30
+            med = _median(r)
+            z = (r - med) / (TUKEY_C * max(1.4826 * _median(np.abs(r - med)), 0.5))
+            expected = np.where(z * z >= 1.0, 0.0, (1.0 - z * z) ** 2)
+            np.testing.assert_array_equal(tukey_weights(r, 0.5), expected)
