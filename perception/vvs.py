@@ -326,16 +326,17 @@ def _line_runs(P0: np.ndarray, P1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _projection_matrix(K: CameraIntrinsics) -> np.ndarray:
-    """(9, 14) ``C`` with ``f C = (u, v, L_u row 0, L_u row 1)`` for the features
-    ``f = (1/Z, x/Z, y/Z, x y, x^2, y^2, 1, x, y)`` of a point (:func:`point_interaction`)."""
+    """(12, 14) ``C`` with ``f C = (u, v, L_u row 0, L_u row 1)`` (:func:`point_interaction`)
+    for the features ``f = (P / Z, P P^T)`` of a point, ``P = (1, x, y)``, flattened:
+    ``(1/Z, x/Z, y/Z, 1, x, y, x, x^2, x y, y, x y, y^2)``."""
     px, py = K.px, K.py
-    C = np.zeros((9, 14))
-    C[7, 0], C[6, 0] = px, K.u0  # u = px x + u0
-    C[8, 1], C[6, 1] = py, K.v0  # v = py y + v0
+    C = np.zeros((12, 14))
+    C[4, 0], C[3, 0] = px, K.u0  # u = px x + u0
+    C[5, 1], C[3, 1] = py, K.v0  # v = py y + v0
     # row u: px (-1/Z, 0, x/Z, x y, -(1 + x^2), y)
-    C[0, 2], C[1, 4], C[3, 5], C[6, 6], C[4, 6], C[8, 7] = -px, px, px, -px, -px, px
+    C[0, 2], C[1, 4], C[8, 5], C[3, 6], C[7, 6], C[5, 7] = -px, px, px, -px, -px, px
     # row v: py (0, -1/Z, y/Z, 1 + y^2, -x y, -x)
-    C[0, 9], C[2, 10], C[6, 11], C[5, 11], C[3, 12], C[7, 13] = -py, py, py, py, -py, -py
+    C[0, 9], C[2, 10], C[3, 11], C[11, 11], C[8, 12], C[4, 13] = -py, py, py, py, -py, -py
     return C
 
 
@@ -343,17 +344,18 @@ def _project_points(cX: np.ndarray, C: np.ndarray) -> tuple[np.ndarray, np.ndarr
     """Pixels (M, 2) and interaction matrices (M, 2, 6) of camera-frame points ``cX``
     (M, 3) [m] in one product with ``C`` of :func:`_projection_matrix`."""
     M = len(cX)
-    F = np.empty((M, 9))
-    iz = 1.0 / cX[:, 2]
-    xy = cX[:, :2] * iz[:, None]
-    F[:, 0] = iz
-    F[:, 1:3] = xy * iz[:, None]
-    F[:, 3] = xy[:, 0] * xy[:, 1]
-    F[:, 4:6] = xy * xy
-    F[:, 6] = 1.0
-    F[:, 7:9] = xy
-    out = F @ C
+    iz = 1.0 / cX[:, 2:]
+    P = np.empty((M, 3))
+    P[:, 0] = 1.0
+    np.multiply(cX[:, :2], iz, out=P[:, 1:])
+    F = np.empty((M, 4, 3))
+    np.multiply(P, iz, out=F[:, 0])
+    np.multiply(P[:, :, None], P[:, None, :], out=F[:, 1:])
+    out = F.reshape(M, 12) @ C
     return out[:, :2], out[:, 2:].reshape(M, 2, 6)
+
+
+_TN = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, -1.0, 0.0]])  # u -> (t, n) l, n = J t
 
 
 def _line_jacobians(
@@ -374,20 +376,17 @@ def _line_jacobians(
     ab = uv[: 2 * nl].reshape(nl, 2, 2)
     a = ab[:, 0] - ref
     u = ab[:, 1] - ab[:, 0]
-    il = 1.0 / np.sqrt(np.maximum((u * u).sum(axis=1), 1e-18))
-    tn = np.empty((nl, 2, 2))  # rows t, n
-    tn[:, 0] = u * il[:, None]
-    tn[:, 1, 0] = -tn[:, 0, 1]
-    tn[:, 1, 1] = tn[:, 0, 0]
+    il = 1.0 / np.sqrt(np.maximum((u * u).sum(axis=1), 1e-18))[:, None, None]
+    tn = (u @ _TN).reshape(nl, 2, 2) * il  # rows t, n
     pq = np.empty((nl, 2, 3))  # rows p l, q
     pq[:, :, :2] = tn
-    pq[:, :, 2] = -(tn * a[:, None, :]).sum(axis=2)
+    np.negative(tn @ a[:, :, None], out=pq[:, :, 2:])
     Dq = np.empty((nl, 3, 7))
     Dq[:, :, 6] = pq[:, 1]
     if jacobian:
-        nab = (tn[:, 1, None, :, None] * L[: 2 * nl].reshape(nl, 2, 2, 6)).sum(axis=2)
+        nab = (tn[:, 1:2, None, :] @ L[: 2 * nl].reshape(nl, 2, 2, 6))[:, :, 0]  # (nl, 2, 6)
         np.multiply(
-            (pq[:, 0] * -il[:, None])[:, :, None],
+            (pq[:, 0] * -il[:, 0])[:, :, None],
             (nab[:, 1] - nab[:, 0])[:, None, :],
             out=Dq[:, :, :6],
         )
