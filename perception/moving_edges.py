@@ -296,11 +296,12 @@ def _valid_candidates(
 _NEIGHBOURS = np.array([-1, 0, 1])
 
 
-def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
+def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int, rows: np.ndarray) -> np.ndarray:
     """(N,) [px] offset along the normal of the chosen candidate, refined by a parabola
-    through its neighbours (none at the ends of the search range)."""
+    through its neighbours (none at the ends of the search range); ``rows``: the flat
+    index of each row's first candidate in ``sgn`` (C-contiguous)."""
     kk = np.clip(best, 1, 2 * R_ - 1)
-    y0, y1, y2 = np.take_along_axis(sgn, kk[:, None] + _NEIGHBOURS, axis=1).T
+    y0, y1, y2 = sgn.reshape(-1)[(rows + kk)[:, None] + _NEIGHBOURS].T
     den = y0 - 2 * y1 + y2
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
@@ -352,7 +353,7 @@ def track_lines(
     cnt = np.maximum(per_line, 1)
     nrm = proj.n[lid]
     N = len(p)
-    rows = np.arange(N)
+    rows = np.arange(0, N * (2 * R_ + 1), 2 * R_ + 1)  # flat index of each site's row
     resp = _mask_response(grey, p, nrm, proj.tdir[lid], R_, half)
     sgn = resp * ls.polarity[lid][:, None]
     keys = ls.keys
@@ -361,11 +362,11 @@ def track_lines(
     valid = _valid_candidates(sgn, lid, nl, E_line, cnt, cfg)
     best = np.argmax(np.where(valid, sgn, -np.inf), axis=1)
     found = valid.any(axis=1)
-    meas = p + _subpixel_offset(sgn, best, R_)[:, None] * nrm
+    meas = p + _subpixel_offset(sgn, best, R_, rows)[:, None] * nrm
     # good-moving test per line
     frac_found = np.bincount(lid, found, minlength=nl) / cnt
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
-    chosen = sgn[rows, best]
+    chosen = sgn.reshape(-1)[rows + best]
     line_contrast = _line_medians(lid, chosen, keep, keys, nl)
     if not keep.any():
         return _empty(N, n_lines, line_contrast)
