@@ -112,6 +112,45 @@ def _empty(n_expected: int, n_lines: int, contrast: dict) -> EdgeSites:
 
 
 @dataclass(frozen=True)
+class _LineSet:
+    """Per-line constants of one list of model lines (cached while the same objects recur)."""
+
+    lines: tuple[ModelLine, ...]
+    P0: np.ndarray  # (L, 3) [m] first end of each line (in o)
+    P1: np.ndarray  # (L, 3) [m] second end
+    X4: np.ndarray  # (4L, 3) [m] P0, P1, midpoints, midpoints + 2 mm outwards (in o)
+    polarity: np.ndarray  # (L,) float, +-1
+    keys: list  # (L,) :func:`line_key` of each line
+
+
+_LINE_SETS: dict[tuple[int, ...], _LineSet] = {}
+
+
+def _line_set(lines: list[ModelLine]) -> _LineSet:
+    """The :class:`_LineSet` of ``lines``, cached by the identity of the line objects."""
+    ids = tuple(map(id, lines))
+    hit = _LINE_SETS.get(ids)
+    if hit is not None and all(x is y for x, y in zip(hit.lines, lines)):
+        return hit
+    P0 = np.array([ln.p0 for ln in lines])
+    P1 = np.array([ln.p1 for ln in lines])
+    out = np.array([ln.outward for ln in lines])
+    mid = 0.5 * (P0 + P1)
+    hit = _LineSet(
+        lines=tuple(lines),
+        P0=P0,
+        P1=P1,
+        X4=np.concatenate([P0, P1, mid, mid + 0.002 * out]),
+        polarity=np.array([ln.polarity for ln in lines], dtype=float),
+        keys=[line_key(ln) for ln in lines],
+    )
+    if len(_LINE_SETS) > 256:
+        _LINE_SETS.clear()
+    _LINE_SETS[ids] = hit
+    return hit
+
+
+@dataclass(frozen=True)
 class _Projection:
     """The model lines projected from ``cMo``: image segments, their normals, what to track."""
 
@@ -125,29 +164,29 @@ class _Projection:
 
 
 def _project(
-    lines: list[ModelLine], cMo: np.ndarray, K: CameraIntrinsics, cfg: MovingEdgeConfig
+    ls: _LineSet, cMo: np.ndarray, K: CameraIntrinsics, cfg: MovingEdgeConfig
 ) -> _Projection:
     """All lines at once: end points, and a point 2 mm outwards of each midpoint."""
     R, t = cMo[:3, :3], cMo[:3, 3]
-    nl = len(lines)
-    P0 = np.array([ln.p0 for ln in lines])  # (L, 3) [m]
-    P1 = np.array([ln.p1 for ln in lines])
-    out = np.array([ln.outward for ln in lines])
-    mid = 0.5 * (P0 + P1)
-    cX = np.concatenate([P0, P1, mid, mid + 0.002 * out]) @ R.T + t  # (4L, 3)
+    nl = len(ls.lines)
+    cX = ls.X4 @ R.T + t  # (4L, 3)
     z = cX[:, 2]
     ok_z = np.all(z.reshape(4, nl) >= 0.02, axis=0)
     zs = np.where(z > 1e-6, z, 1e-6)
-    uv = np.stack([K.px * cX[:, 0] / zs + K.u0, K.py * cX[:, 1] / zs + K.v0], 1).reshape(4, nl, 2)
-    a, b, q0, q1 = uv
+    uv = np.empty((4 * nl, 2))
+    uv[:, 0] = K.px * cX[:, 0] / zs + K.u0
+    uv[:, 1] = K.py * cX[:, 1] / zs + K.v0
+    a, b, q0, q1 = uv.reshape(4, nl, 2)
     d = b - a
     length = np.hypot(d[:, 0], d[:, 1])
     good = ok_z & (length >= cfg.min_length)
     tdir = d / np.maximum(length, 1e-9)[:, None]
-    n = np.stack([-tdir[:, 1], tdir[:, 0]], 1)
-    flip = np.einsum("ij,ij->i", n, q1 - q0) < 0
-    n[flip] = -n[flip]
-    return _Projection(P0, P1, a, length, tdir, n, good)
+    n = np.empty((nl, 2))
+    n[:, 0] = -tdir[:, 1]
+    n[:, 1] = tdir[:, 0]
+    dq = q1 - q0
+    n[n[:, 0] * dq[:, 0] + n[:, 1] * dq[:, 1] < 0] *= -1.0
+    return _Projection(ls.P0, ls.P1, a, length, tdir, n, good)
 
 
 def _sites(
@@ -220,39 +259,49 @@ def _mask_response(
 
 
 def _valid_candidates(
-    sgn: np.ndarray, lid: np.ndarray, nl: int, E: np.ndarray, cfg: MovingEdgeConfig
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(valid (N, 2R+1), cnt (L,))``: candidates with the model's polarity, local maxima
-    above the likelihood threshold and, where the line's contrast ``E`` is known, inside
-    the contrast tolerance; a line the tolerance kills falls back to the polarity test
-    alone (the contrast is re-learnt). ``cnt``: sites per line (at least 1)."""
-    padded = np.pad(sgn, ((0, 0), (1, 1)), constant_values=-np.inf)
-    peak = (sgn >= padded[:, :-2]) & (sgn >= padded[:, 2:]) & (sgn > cfg.likelihood_threshold)
-    tol = peak & ~np.isnan(E)[:, None]
+    sgn: np.ndarray,
+    lid: np.ndarray,
+    nl: int,
+    E_line: np.ndarray,
+    cnt: np.ndarray,
+    cfg: MovingEdgeConfig,
+) -> np.ndarray:
+    """(N, 2R+1) candidates with the model's polarity, local maxima above the likelihood
+    threshold and, where the line's contrast ``E_line`` (L,) is known (not NaN), inside the
+    contrast tolerance; a line the tolerance kills falls back to the polarity test alone
+    (the contrast is re-learnt). ``cnt`` (L,): sites per line (at least 1)."""
+    peak = sgn > cfg.likelihood_threshold
+    peak[:, 1:] &= sgn[:, 1:] >= sgn[:, :-1]
+    peak[:, :-1] &= sgn[:, :-1] >= sgn[:, 1:]
+    known = ~np.isnan(E_line)
+    if not known.any():
+        return peak
+    E = E_line[lid][:, None]
     with np.errstate(invalid="ignore"):
-        tol &= (sgn >= (1 - cfg.mu1) * E[:, None]) & (sgn <= (1 + cfg.mu2) * E[:, None])
-    unknown = np.isnan(E)
-    use_tol = ~unknown
-    valid = np.where(unknown[:, None], peak, tol)
+        ok = (sgn >= (1 - cfg.mu1) * E) & (sgn <= (1 + cfg.mu2) * E)
+    ok |= ~known[lid][:, None]
+    valid = peak & ok
     # per line: fall back to the polarity test alone if the tolerance kills the line
-    cnt = np.maximum(np.bincount(lid, minlength=nl), 1)
     frac_tol = np.bincount(lid, valid.any(axis=1), minlength=nl) / cnt
     frac_peak = np.bincount(lid, peak.any(axis=1), minlength=nl) / cnt
-    has_tol = np.bincount(lid, use_tol, minlength=nl) > 0
     relearn = (
-        has_tol & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
+        known & (frac_tol < cfg.good_moving_threshold) & (frac_peak >= cfg.good_moving_threshold)
     )
-    return np.where(relearn[lid][:, None], peak, valid), cnt
+    if relearn.any():
+        back = relearn[lid]
+        valid[back] = peak[back]
+    return valid
 
 
-def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
+_NEIGHBOURS = np.array([-1, 0, 1])
+
+
+def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int, rows: np.ndarray) -> np.ndarray:
     """(N,) [px] offset along the normal of the chosen candidate, refined by a parabola
-    through its neighbours (none at the ends of the search range)."""
-    N = len(sgn)
+    through its neighbours (none at the ends of the search range); ``rows``: the flat
+    index of each row's first candidate in ``sgn`` (C-contiguous)."""
     kk = np.clip(best, 1, 2 * R_ - 1)
-    y0 = sgn[np.arange(N), kk - 1]
-    y1 = sgn[np.arange(N), kk]
-    y2 = sgn[np.arange(N), kk + 1]
+    y0, y1, y2 = sgn.reshape(-1)[(rows + kk)[:, None] + _NEIGHBOURS].T
     den = y0 - 2 * y1 + y2
     with np.errstate(divide="ignore", invalid="ignore"):
         delta = np.where(den < 0, 0.5 * (y0 - y2) / den, 0.0)
@@ -260,19 +309,21 @@ def _subpixel_offset(sgn: np.ndarray, best: np.ndarray, R_: int) -> np.ndarray:
     return best - R_ + delta
 
 
-def _line_medians(lid: np.ndarray, chosen: np.ndarray, keep: np.ndarray, keys: list) -> dict:
+def _line_medians(
+    lid: np.ndarray, chosen: np.ndarray, keep: np.ndarray, keys: list, nl: int
+) -> dict:
     """Line key -> median of the chosen contrasts of its kept sites."""
     if not keep.any():
         return {}
     # per-line median of the chosen contrasts: sort by (line, value), take the middle
     kl, kv = lid[keep], chosen[keep]
-    order = np.lexsort((kv, kl))
-    kl, kv = kl[order], kv[order]
-    ids, start, count = np.unique(kl, return_index=True, return_counts=True)
-    lo = start + (count - 1) // 2
-    hi = start + count // 2
-    med = 0.5 * (kv[lo] + kv[hi])
-    return {keys[i]: float(v) for i, v in zip(ids, med)}
+    kv = kv[np.lexsort((kv, kl))]
+    count = np.bincount(kl, minlength=nl)
+    ids = np.flatnonzero(count)
+    count = count[ids]
+    start = np.cumsum(count) - count
+    med = 0.5 * (kv[start + (count - 1) // 2] + kv[start + count // 2])
+    return {keys[i]: v for i, v in zip(ids.tolist(), med.tolist())}
 
 
 def track_lines(
@@ -291,29 +342,32 @@ def track_lines(
     nl = len(lines)
     if nl == 0:
         return _empty(0, 0, {})
-    proj = _project(lines, cMo, K, cfg)
+    ls = _line_set(lines)
+    proj = _project(ls, cMo, K, cfg)
     sites = _sites(proj, cfg, R_ + half + 2, grey.shape)
     if sites is None:
         return _empty(0, 0, {})
     p, lid = sites
-    n_lines = len(np.unique(lid))
+    per_line = np.bincount(lid, minlength=nl)
+    n_lines = int(np.count_nonzero(per_line))
+    cnt = np.maximum(per_line, 1)
     nrm = proj.n[lid]
     N = len(p)
+    rows = np.arange(0, N * (2 * R_ + 1), 2 * R_ + 1)  # flat index of each site's row
     resp = _mask_response(grey, p, nrm, proj.tdir[lid], R_, half)
-    pol = np.array([ln.polarity for ln in lines], dtype=float)[lid]
-    sgn = resp * pol[:, None]
-    keys = [line_key(line) for line in lines]
+    sgn = resp * ls.polarity[lid][:, None]
+    keys = ls.keys
     expected_contrast = expected_contrast or {}
-    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys] + [np.nan])
-    valid, cnt = _valid_candidates(sgn, lid, nl, E_line[lid], cfg)
-    score = np.where(valid, sgn, -np.inf)
-    best = np.argmax(score, axis=1)
-    found = np.isfinite(score[np.arange(N), best])
-    meas = p + _subpixel_offset(sgn, best, R_)[:, None] * nrm
+    E_line = np.array([expected_contrast.get(k, np.nan) for k in keys])
+    valid = _valid_candidates(sgn, lid, nl, E_line, cnt, cfg)
+    best = np.argmax(np.where(valid, sgn, -np.inf), axis=1)
+    found = valid.any(axis=1)
+    meas = p + _subpixel_offset(sgn, best, R_, rows)[:, None] * nrm
     # good-moving test per line
     frac_found = np.bincount(lid, found, minlength=nl) / cnt
     keep = found & (frac_found[lid] >= cfg.good_moving_threshold)
-    line_contrast = _line_medians(lid, sgn[np.arange(N), best], keep, keys)
+    chosen = sgn.reshape(-1)[rows + best]
+    line_contrast = _line_medians(lid, chosen, keep, keys, nl)
     if not keep.any():
         return _empty(N, n_lines, line_contrast)
     idx = np.nonzero(keep)[0]
@@ -322,7 +376,7 @@ def track_lines(
         P0=proj.P0[lid[idx]],
         P1=proj.P1[lid[idx]],
         line=lid[idx],
-        contrast=sgn[idx, best[idx]],
+        contrast=chosen[idx],
         n_expected=N,
         n_lines=n_lines,
         line_contrast=line_contrast,
