@@ -25,6 +25,7 @@ binary subdivision (128, 64, 192, 32, 96, 160, 224, 16, ...) until a roundel is 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -71,12 +72,12 @@ class RoundelDetectorConfig:
             if getattr(self, name) <= 0:
                 raise ConfigError(f"roundel detector {name} must be > 0")
 
-    @property
+    @functools.cached_property
     def outer_area_ratio(self) -> float:
         """Expected ring area / bounding box area, ``pi/4 (1 - r^2)``."""
         return np.pi / 4.0 * (1.0 - self.diameter_ratio**2)
 
-    @property
+    @functools.cached_property
     def areas_ratio(self) -> float:
         """Expected ring area / centre area, ``(1 - r^2) / r^2``."""
         r2 = self.diameter_ratio**2
@@ -153,37 +154,39 @@ def to_grey(image: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
-def _moments_from(mo: dict[str, float], ox: int, oy: int) -> EllipseMoments | None:
-    """Centroid (in image coordinates) and covariance from ``cv2.moments`` of a mask."""
-    a = mo["m00"]
-    if a <= 0:
-        return None
-    f = (mo["m10"] / a + ox, mo["m01"] / a + oy, mo["mu20"] / a, mo["mu11"] / a, mo["mu02"] / a)
-    return EllipseMoments(f, float(a))
+# (h, w) -> (h w, 6) powers of the pixel coordinates of an (h, w) window, see _powers_of
+_POWERS: dict[tuple[int, int], np.ndarray] = {}
 
 
-_RAW = ("m00", "m10", "m01", "m20", "m11", "m02")
+def _powers_of(h: int, w: int) -> np.ndarray:
+    """(h w, 6) rows ``(1, x, y, x^2, x y, y^2)`` [px^k] of the pixels of an (h, w) window in
+    row-major order (``x`` the column, ``y`` the row), cached per window size."""
+    c = _POWERS.get((h, w))
+    if c is None:
+        y, x = np.divmod(np.arange(h * w, dtype=np.float64), w)
+        c = np.column_stack([np.ones(h * w), x, y, x * x, x * y, y * y])
+        if len(_POWERS) >= 1024:
+            _POWERS.clear()
+        _POWERS[(h, w)] = c
+    return c
 
 
-def _mask_moments(
-    masks: tuple[np.ndarray, ...], ox: int, oy: int
-) -> tuple[EllipseMoments | None, list[float]]:
-    """:func:`_moments_from` of the union of disjoint 0/1 masks, from ``cv2.moments`` of
-    each (also returned: the raw moments of the first).
+def _two_mask_sums(
+    centre: np.ndarray, ring: np.ndarray, g: np.ndarray
+) -> tuple[list[float], list[float], float, float]:
+    """Raw moments (m00, m10, m01, m20, m11, m02) of the disjoint 0/1 masks ``centre`` and
+    ``ring`` (h, w) and the sums of the grey levels ``g`` (h, w) over each.
 
-    The raw moments of 0/1 images are integers, exact in doubles, so they add exactly; the
-    central ones follow as ``cv2.moments`` computes them for a binary image
-    (``mu20 = m20 - m10 (m10 / m00)``), so this equals ``cv2.moments(union,
-    binaryImage=True)`` to the last bit, at a third of its cost.
+    Two matrix products of the stacked masks, with :func:`_powers_of` and with ``g``. Every
+    term is an integer, and so is every partial sum (below 2^53), so the results are exact:
+    ``cv2.moments`` of each mask and ``sum * (1 / count)`` as ``cv2.mean`` of ``g`` over it,
+    to the last bit.
     """
-    raw = [0.0] * 6
-    first: list[float] = []
-    for mask in masks:
-        mo = cv2.moments(mask)
-        vals = [mo[k] for k in _RAW]
-        first = first or vals
-        raw = [a + b for a, b in zip(raw, vals)]
-    return _central(raw, ox, oy), first
+    h, w = centre.shape
+    masks = np.concatenate((centre, ring), dtype=np.float64).reshape(2, h * w)
+    raw_centre, raw_ring = np.dot(masks, _powers_of(h, w)).tolist()
+    s_centre, s_ring = np.dot(masks, g.reshape(-1)).tolist()
+    return raw_centre, raw_ring, s_centre, s_ring
 
 
 def _central(raw: list[float], ox: int, oy: int) -> EllipseMoments | None:
@@ -212,7 +215,7 @@ def _flood(
     non-zero pixels are barriers (OpenCV also sets its 1 px border to 1). Returns the area and
     the bounding box (x, y, w, h).
     """
-    v = int(grey[seed[1], seed[0]])
+    v = int(grey.item(seed[1], seed[0]))
     area, _, _, rect = cv2.floodFill(grey, mask, seed, 0, v - lo, hi - v, _FLOOD_FLAGS | mark << 8)
     return int(area), rect
 
@@ -237,8 +240,8 @@ def _examine(
     1 px border). The white centre is the 4-connected non-dark segment at the centre of the
     ring's bounding box, flood-filled into a mask of its own (the dark ring stops it as the
     threshold does), which also gives its area and bounding box; the filled ellipse is the
-    union of the two. Moments and mean grey levels are taken on each 0/1 mask once
-    (``cv2.moments`` and ``cv2.mean``) and combined.
+    union of the two. Moments and grey sums of both 0/1 masks come from one
+    :func:`_two_mask_sums` and are combined.
     """
     h, w = g.shape
     if area < cfg.min_outer_area_px or area > cfg.max_outer_area_px or w < 3 or h < 3:
@@ -247,10 +250,13 @@ def _examine(
         return None
     t = _dark_level(threshold)
     seed = (w // 2, h // 2)
-    if g[seed[1], seed[0]] < t:  # the centre of the ring's box is dark: no white centre
+    v = g.item(seed[1], seed[0])
+    if v < t:  # the centre of the ring's box is dark: no white centre
         return None
     mc = np.zeros(mk.shape, np.uint8)
-    ai, (xi, yi, wi, hi) = _flood(g, mc, seed, t, 255, _RING)
+    ai, _, _, (xi, yi, wi, hi) = cv2.floodFill(
+        g, mc, seed, 0, v - t, 255 - v, _FLOOD_FLAGS | _RING << 8
+    )
     if xi == 0 or yi == 0 or xi + wi >= w or yi + hi >= h:  # not enclosed by the ring
         return None
     if ai < cfg.min_inner_area_px:
@@ -266,7 +272,8 @@ def _examine(
         return None
     ring = mk[1:-1, 1:-1]
     centre = mc[1:-1, 1:-1]
-    outer, raw_centre = _mask_moments((centre, ring), ox, oy)
+    raw_centre, raw_ring, s_centre, s_ring = _two_mask_sums(centre, ring, g)
+    outer = _central([r + c for r, c in zip(raw_ring, raw_centre)], ox, oy)
     inner = _central(raw_centre, ox, oy)
     if outer is None or inner is None:
         return None
@@ -274,10 +281,9 @@ def _examine(
     det = sxx * syy - sxy * sxy
     if det <= 0 or abs(4.0 * np.pi * math.sqrt(det) / outer.area - 1.0) > cfg.circularity_tol:
         return None
-    # grey sums of the two masks (integers: exact from the means), as cv2.mean of the union
-    mean_inner = cv2.mean(g, centre)[0]
-    sum_filled = round(cv2.mean(g, ring)[0] * area) + round(mean_inner * ai)
-    mean_filled = sum_filled * (1.0 / outer.area)
+    # the mean grey levels as cv2.mean takes them: sum * (1 / count)
+    mean_inner = s_centre * (1.0 / ai)
+    mean_filled = (s_ring + s_centre) * (1.0 / outer.area)
     return Roundel(
         outer=outer,
         inner=inner,
