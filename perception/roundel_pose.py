@@ -549,13 +549,18 @@ def _stacked_model(
     layout: HandMarkerLayout,
     intrinsics: CameraIntrinsics,
     cfg: PoseRefinementConfig,
-) -> tuple[EllipseModel, np.ndarray, np.ndarray]:
-    """The outer-then-inner ellipse model of markers ``ids``, its weights (6, 2N) of the rows
-    ``(m_x, m_y, S_00, S_01, S_10, S_11)`` of :meth:`EllipseModel.six` (``S_10`` weighs 0:
-    it repeats ``S_01``) and the maps ``K [I 0] L_k`` (7, 3, 4) of the pose's
-    forward-difference perturbations.
+) -> tuple[EllipseModel, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The constants of the fit to markers ``ids``' outer-then-inner ellipses (2N of them).
 
-    The shape weights are still to be divided by each measured ellipse's mean semi-axis.
+    Returns the :class:`EllipseModel` of the 2N circles; the weights (2, 3, 2N) of the
+    residual rows of :class:`_FitProblem` (the ``4 S_10`` row weighs 0: it repeats
+    ``4 S_01``), still to be divided by each measured ellipse's mean semi-axis; the maps
+    ``K [I 0] L_k`` (7, 3, 4) and the plate columns ``R_k [c_1 .. c_2N, e_1, e_2]``
+    (7, 4, 2N + 2) of the pose's forward-difference perturbations (``c_n`` the homogeneous
+    circle centres, ``e_1, e_2`` the plate axes); and the (2N + 2, 2N) combination ``W``
+    with ``Q*_n = sum_j W_jn P_j P_j^T`` over those columns' images ``P_j`` (the module
+    equations: ``Q*_n = p_n p_n^T - rho_n^2 (g_1 g_1^T + g_2 g_2^T)``).
+
     Cached by identity (a tracker passes the same layout, camera and config every frame):
     hashing the frozen dataclasses cost more than the lookup.
     """
@@ -567,11 +572,21 @@ def _stacked_model(
     centres = np.asarray(layout.centres, dtype=float)[list(ids)]
     radii = np.repeat([0.5 * layout.outer_diameter, 0.5 * layout.inner_diameter], n)
     model = EllipseModel(np.vstack([centres, centres]), radii, intrinsics.K)
-    w = np.empty((6, 2 * n))
-    w[:2] = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
-    shape = 2.0 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n)
-    w[2:] = shape * np.array([1.0, _SHAPE_SCALE[1], 0.0, 1.0])[:, None]
-    out = (model, w, model.KI @ _FD_LEFT)
+    w_centre = np.repeat([cfg.w_outer_centre, cfg.w_inner_centre], n)
+    # shape residual w_s 2 / a (S_00, sqrt2 S_01, S_11): on the rows 4 S, a quarter of it
+    w_shape = 0.5 * np.repeat([cfg.w_outer_shape, cfg.w_inner_shape], n)
+    w = np.empty((2, 3, 2 * n))
+    w[:, 2] = w_centre
+    w[0, 0] = w[1, 1] = w_shape
+    w[0, 1] = _SHAPE_SCALE[1] * w_shape
+    w[1, 0] = 0.0
+    columns = np.zeros((4, 2 * n + 2))
+    columns[:, : 2 * n] = model.chT
+    columns[0, 2 * n] = columns[1, 2 * n + 1] = 1.0
+    combine = np.zeros((2 * n + 2, 2 * n))
+    combine[: 2 * n] = np.eye(2 * n)
+    combine[2 * n :] = -model.rho2
+    out = (model, w, model.KI @ _FD_LEFT, _FD_RIGHT @ columns, combine)
     if len(_MODELS) > 256:
         _MODELS.clear()
     _MODELS[key] = (layout, intrinsics, cfg, out)
@@ -581,21 +596,27 @@ def _stacked_model(
 # B = D D^T of the stacked residuals and differences, scaled to (r, J): diag(1, 1/h, ...)
 _FD_SCALE = np.array([1.0] + [1.0 / _FD_STEP] * 6)
 _FD_SCALE2 = _FD_SCALE[:, None] * _FD_SCALE[None, :]
+# (3, 1) row mask of u_ab in the residual rows m_a u_2b - s_b u_ab (u_2b = (m_0, m_1, 1))
+_NOT_CENTRE = np.array([[1.0], [1.0], [0.0]])
+# (10,) where the features (m_x, m_y, S_00, S_01, S_11) lie among the (a, b) rows of 2 x 3
+_FEATURE_ROWS = (2, 5, 0, 1, 4)
 
 
 class _FitProblem:
     """Stacked measurements and the weighted residuals (with their Jacobian) of the fit.
 
-    Residuals: the weighted feature differences of :class:`EllipseModel`, per ellipse (outer
-    ellipses first, then inner) ``w_c (m - m_meas)`` and ``w_s 2 / a (S_00, sqrt2 S_01,
-    S_11) - ...`` [px] (``a`` the measured mean semi-axis): 10 N of them, held in the (6, 2N)
-    rows of :meth:`EllipseModel.six` (whose ``S_10`` row weighs 0) as a (12 N,) vector.
+    Residuals: per ellipse (outer ellipses first, then inner) ``w_c (m - m_meas)`` and
+    ``w_s 2 / a (S_00, sqrt2 S_01, S_11) - ...`` [px] (``a`` the measured mean semi-axis):
+    10 N of them. They are held as rows ``(a, b)`` of a (2, 3, 2N) array: with
+    ``u = Q* / Q*_33``, row ``(a, b)`` is ``m_a u_2b - s_b u_ab`` (``s = (1, 1, 0)``), i.e.
+    ``4 S_ab`` for ``b < 2`` and ``m_a`` for ``b = 2``, minus the measurement, times its
+    weight (the ``4 S_10`` row weighs 0): a (12 N,) vector.
 
     The Jacobian w.r.t. the pose update of :func:`_apply_step` is taken by forward
     differences in the same vectorised evaluation as the residuals: the features at the pose
-    and at its six perturbations ``t + h e_k``, ``R exp(h [e_k]x)`` (``h = 1e-7``): one
-    batched pass, half the time of the conics' analytic derivatives it replaced, agreeing
-    with central differences to ~1e-7 relative (tests/perception/test_roundel_jacobian.py).
+    and at its six perturbations ``t + h e_k``, ``R exp(h [e_k]x)`` (``h = 1e-7``), in one
+    batched pass of a few array operations, agreeing with central differences to ~1e-7
+    relative (tests/perception/test_roundel_jacobian.py).
     """
 
     def __init__(
@@ -608,33 +629,45 @@ class _FitProblem:
         ids = tuple(m.marker_id for m in measurements)
         n = len(ids)
         self.n = n
-        self.model, w_base, self._fd_maps = _stacked_model(ids, layout, intrinsics, cfg)
+        self.model, w_base, self._maps, self._columns, self._combine = _stacked_model(
+            ids, layout, intrinsics, cfg
+        )
         feats = [m.outer.features for m in measurements] + [m.inner.features for m in measurements]
         m_x, m_y, s00, s01, s11 = zip(*feats)
         # shape weights over each measured ellipse's mean semi-axis sqrt(2 (S_00 + S_11)) [px]
         a = [max(math.sqrt(2.0 * (x + y)), 0.5) for x, y in zip(s00, s11)]
-        ones = (1.0,) * (2 * n)
-        rows = np.array(m_x + m_y + s00 + s01 + s01 + s11 + ones + ones + (*a, *a, *a, *a))
-        rows = rows.reshape(12, 2 * n)
-        self.f_meas = rows[:6]  # (6, 2N) measured features, the rows of EllipseModel.six
-        self.w = w_base / rows[6:]  # (6, 2N)
+        ones = [1.0] * (2 * n)
+        q00, q01, q11 = ([4.0 * v for v in s] for s in (s00, s01, s11))
+        rows = np.array(q00 + q01 + list(m_x) + q01 + q11 + list(m_y) + a + a + ones + a + a + ones)
+        rows = rows.reshape(4, 3, 2 * n)
+        self.f_meas = rows[:2]  # (2, 3, 2N) measured rows 4 S_ab | m_a
+        self.w = w_base / rows[2:]  # (2, 3, 2N)
 
     def stacked(self, cMh: np.ndarray) -> np.ndarray | None:
         """(7, 12 N): the weighted residuals at ``cMh`` (row 0) over their forward differences
         ``h J^T`` (rows 1-6), so that ``D D^T`` scaled by ``_FD_SCALE2`` holds ``r^T r``,
         ``J^T r`` and ``J^T J``; None for a pose putting a marker behind the camera."""
-        F, z = self.model.six(self._fd_maps @ cMh @ _FD_RIGHT)
-        if not min(z[0].tolist()) > 1e-3:
+        P = (self._maps @ cMh) @ self._columns  # (7, 3, 2N + 2): p_n, g_1, g_2 per pose
+        if not min(P[0, 2, : 2 * self.n].tolist()) > 1e-3:
             return None
-        D = ((F - self.f_meas) * self.w).reshape(7, -1)  # (P, 12 N)
+        u = (P[:, :, None, :] * P[:, None, :, :]) @ self._combine  # (7, 3, 3, 2N): Q*
+        u = u / u[:, 2:, 2:]
+        X = u[:, :2, 2:] * u[:, 2:] - u[:, :2] * _NOT_CENTRE  # (7, 2, 3, 2N)
+        D = ((X - self.f_meas) * self.w).reshape(7, -1)
         D[1:] -= D[0]
         return D
 
     def invalid(self) -> np.ndarray:
         """(12 N,) the residuals of an invalid pose: 1e6 [px] each."""
-        r = np.full((6, 2 * self.n), 1e6)
-        r[4] = 0.0
+        r = np.full((2, 3, 2 * self.n), 1e6)
+        r[1, 0] = 0.0
         return r.reshape(-1)
+
+    def _features_order(self) -> np.ndarray:
+        """(10 N,) indices of the residuals ellipse by ellipse, features ``(m_x, m_y, S_00,
+        S_01, S_11)``, in the (12 N,) vector."""
+        e = 2 * self.n
+        return np.array([k * e + i for i in range(e) for k in _FEATURE_ROWS])
 
     def evaluate(
         self, cMh: np.ndarray, jacobian: bool = True
@@ -647,17 +680,16 @@ class _FitProblem:
         D = self.stacked(cMh)
         if D is None:
             return np.full(10 * self.n, 1e6), None
-        # the (10 N,) residuals, ellipse by ellipse, in the (12 N,) vector
-        old = np.array([k * 2 * self.n + e for e in range(2 * self.n) for k in (0, 1, 2, 3, 5)])
-        return D[0, old], ((D[1:, old]) * (1.0 / _FD_STEP)).T if jacobian else None
+        order = self._features_order()
+        return D[0, order], ((D[1:, order]) * (1.0 / _FD_STEP)).T if jacobian else None
 
     def centre_residuals(self, r: np.ndarray, cMh: np.ndarray) -> np.ndarray:
         """(N, 2) predicted - measured outer-ellipse centres [px] (residuals ``r`` at ``cMh``,
         the (12 N,) vector of :meth:`stacked`)."""
         n = self.n
-        if self.w[0, 0] > 0:
-            return (r[: 4 * n].reshape(2, 2 * n)[:, :n] / self.w[:2, :n]).T
-        return self.model.features(cMh)[0][:n, :2] - self.f_meas[:2, :n].T
+        if self.w[0, 2, 0] > 0:
+            return (r.reshape(2, 3, 2 * n)[:, 2, :n] / self.w[:, 2, :n]).T
+        return self.model.features(cMh)[0][:n, :2] - self.f_meas[:, 2, :n].T
 
 
 def refine_pose(
