@@ -140,8 +140,10 @@ class PoseRefinementConfig:
     max_iterations: int = 12
     step_tol: float = 1e-6  # stop when |delta| [m, rad] falls below this
     # stop after an accepted step smaller than this [m, rad]: Gauss-Newton converges
-    # quadratically: after a 0.5 mm / 0.03 deg step what remains is ~100 times smaller
-    converged_step: float = 5e-4
+    # quadratically, the next step being ~8-25 |delta|^2 [1/m] on the bench's tracked frames:
+    # after a 2e-3 step (e.g. 0.1 deg) what remains is ~0.03-0.1 mm / 0.002-0.006 deg, far
+    # below the pose noise (0.6 mm / 0.2 deg median)
+    converged_step: float = 2e-3
     lm_lambda0: float = 1e-3
 
     def __post_init__(self) -> None:
@@ -708,7 +710,7 @@ def refine_pose(
     :class:`EllipseModel`, the step solving ``(J^T J + lambda diag(J^T J)) delta = -J^T r``.
     A step shorter than ``cfg.converged_step`` ends the fit without a new evaluation: the
     residuals reported are the linear model's ``r + J delta`` (their second-order error is
-    ~``|delta|^2 f / z^2``, below 1e-3 px for the default).
+    ~``|delta|^2 f / z^2``, ~1e-2 px for the default).
     """
     cfg = cfg or PoseRefinementConfig()
     prob = _FitProblem(measurements, layout, intrinsics, cfg)
