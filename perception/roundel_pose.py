@@ -498,9 +498,9 @@ class EllipseModel:
         return f[..., :2], f[..., [2, 3, 3, 4]].reshape(*f.shape[:-1], 2, 2), z
 
 
-def _exp_step(w0: float, w1: float, w2: float) -> np.ndarray:
-    """(4, 4) ``[[exp([w]x), 0], [0, 1]]``: :func:`core.frames.exp_rot` to the last bit
-    (the same operations in the same order), on three floats in one array construction."""
+def _exp_rows(w0: float, w1: float, w2: float) -> tuple[tuple[float, float, float], ...]:
+    """The rows of ``exp([w]x)`` (3 x 3): :func:`core.frames.exp_rot` to the last bit (the
+    same operations in the same order), on three floats."""
     t2 = (w0 * w0 + w1 * w1) + w2 * w2
     t = math.sqrt(t2)
     if t > _EXP_TAYLOR:
@@ -509,13 +509,10 @@ def _exp_step(w0: float, w1: float, w2: float) -> np.ndarray:
     else:
         a, b, ct = 0.5 - t2 / 24.0, 1.0 - t2 / 6.0, 1.0 - t2 / 2.0
     a0, a1, a2 = a * w0, a * w1, a * w2
-    return np.array(
-        [
-            [a0 * w0 + ct, a0 * w1 - b * w2, a0 * w2 + b * w1, 0.0],
-            [a1 * w0 + b * w2, a1 * w1 + ct, a1 * w2 - b * w0, 0.0],
-            [a2 * w0 - b * w1, a2 * w1 + b * w0, a2 * w2 + ct, 0.0],
-            [0.0, 0.0, 0.0, 1.0],
-        ]
+    return (
+        (a0 * w0 + ct, a0 * w1 - b * w2, a0 * w2 + b * w1),
+        (a1 * w0 + b * w2, a1 * w1 + ct, a1 * w2 - b * w0),
+        (a2 * w0 - b * w1, a2 * w1 + b * w0, a2 * w2 + ct),
     )
 
 
@@ -523,11 +520,20 @@ _EXP_TAYLOR = float(np.finfo(float).eps) ** 0.25  # exp_rot's series below this 
 
 
 def _apply_step(cMh: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Pose update of the fit: t += delta[:3], R = R exp(delta[3:])."""
-    d = delta.tolist()
-    out = cMh @ _exp_step(d[3], d[4], d[5])
-    out[:3, 3] += delta[:3]
-    return out
+    """Pose update of the fit: t += delta[:3], R = R exp(delta[3:]) (on floats, one array
+    construction)."""
+    d0, d1, d2, w0, w1, w2 = np.asarray(delta, dtype=float).tolist()
+    (e00, e01, e02), (e10, e11, e12), (e20, e21, e22) = _exp_rows(w0, w1, w2)
+    rows = cMh.tolist()
+    for row, d in zip(rows, (d0, d1, d2)):
+        a, b, c, t = row
+        row[:] = (
+            a * e00 + b * e10 + c * e20,
+            a * e01 + b * e11 + c * e21,
+            a * e02 + b * e12 + c * e22,
+            t + d,
+        )
+    return np.array(rows)
 
 
 _SHAPE_SCALE = np.array([1.0, np.sqrt(2.0), 1.0])  # so that the shape residual norm is |dS|_F
@@ -551,15 +557,16 @@ def _stacked_model(
     layout: HandMarkerLayout,
     intrinsics: CameraIntrinsics,
     cfg: PoseRefinementConfig,
-) -> tuple[EllipseModel, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[EllipseModel, np.ndarray, np.ndarray, np.ndarray]:
     """The constants of the fit to markers ``ids``' outer-then-inner ellipses (2N of them).
 
     Returns the :class:`EllipseModel` of the 2N circles; the weights (2, 3, 2N) of the
     residual rows of :class:`_FitProblem` (the ``4 S_10`` row weighs 0: it repeats
-    ``4 S_01``), still to be divided by each measured ellipse's mean semi-axis; the maps
-    ``K [I 0] L_k`` (7, 3, 4) and the plate columns ``R_k [c_1 .. c_2N, e_1, e_2]``
-    (7, 4, 2N + 2) of the pose's forward-difference perturbations (``c_n`` the homogeneous
-    circle centres, ``e_1, e_2`` the plate axes); and the (2N + 2, 2N) combination ``W``
+    ``4 S_01``), still to be divided by each measured ellipse's mean semi-axis; the
+    (7 x 3 x (2N + 2), 16) matrix taking ``cMh`` (row-major) to the images ``P_k = K [I 0]
+    L_k cMh R_k [c_1 .. c_2N, e_1, e_2]`` of the pose's forward-difference perturbations
+    (``c_n`` the homogeneous circle centres, ``e_1, e_2`` the plate axes; row-major
+    ``vec(A X B) = (A kron B^T) vec(X)``); and the (2N + 2, 2N) combination ``W``
     with ``Q*_n = sum_j W_jn P_j P_j^T`` over those columns' images ``P_j`` (the module
     equations: ``Q*_n = p_n p_n^T - rho_n^2 (g_1 g_1^T + g_2 g_2^T)``).
 
@@ -588,16 +595,15 @@ def _stacked_model(
     combine = np.zeros((2 * n + 2, 2 * n))
     combine[: 2 * n] = np.eye(2 * n)
     combine[2 * n :] = -model.rho2
-    out = (model, w, model.KI @ _FD_LEFT, _FD_RIGHT @ columns, combine)
+    maps, plate = model.KI @ _FD_LEFT, _FD_RIGHT @ columns
+    images = np.concatenate([np.kron(maps[k], plate[k].T) for k in range(7)])
+    out = (model, w, images, combine)
     if len(_MODELS) > 256:
         _MODELS.clear()
     _MODELS[key] = (layout, intrinsics, cfg, out)
     return out
 
 
-# B = D D^T of the stacked residuals and differences, scaled to (r, J): diag(1, 1/h, ...)
-_FD_SCALE = np.array([1.0] + [1.0 / _FD_STEP] * 6)
-_FD_SCALE2 = _FD_SCALE[:, None] * _FD_SCALE[None, :]
 # (3, 1) row mask of u_ab in the residual rows m_a u_2b - s_b u_ab (u_2b = (m_0, m_1, 1))
 _NOT_CENTRE = np.array([[1.0], [1.0], [0.0]])
 # (10,) where the features (m_x, m_y, S_00, S_01, S_11) lie among the (a, b) rows of 2 x 3
@@ -631,7 +637,7 @@ class _FitProblem:
         ids = tuple(m.marker_id for m in measurements)
         n = len(ids)
         self.n = n
-        self.model, w_base, self._maps, self._columns, self._combine = _stacked_model(
+        self.model, w_base, self._images, self._combine = _stacked_model(
             ids, layout, intrinsics, cfg
         )
         feats = [m.outer.features for m in measurements] + [m.inner.features for m in measurements]
@@ -647,10 +653,11 @@ class _FitProblem:
 
     def stacked(self, cMh: np.ndarray) -> np.ndarray | None:
         """(7, 12 N): the weighted residuals at ``cMh`` (row 0) over their forward differences
-        ``h J^T`` (rows 1-6), so that ``D D^T`` scaled by ``_FD_SCALE2`` holds ``r^T r``,
-        ``J^T r`` and ``J^T J``; None for a pose putting a marker behind the camera."""
-        P = (self._maps @ cMh) @ self._columns  # (7, 3, 2N + 2): p_n, g_1, g_2 per pose
-        if not min(P[0, 2, : 2 * self.n].tolist()) > 1e-3:
+        ``h J^T`` (rows 1-6), so that ``D D^T`` holds ``r^T r``, ``h J^T r`` and ``h^2 J^T J``;
+        None for a pose putting a marker behind the camera."""
+        e = 2 * self.n
+        P = (self._images @ cMh.reshape(16)).reshape(7, 3, e + 2)  # p_n, g_1, g_2 per pose
+        if not min(P[0, 2, :e].tolist()) > 1e-3:
             return None
         u = (P[:, :, None, :] * P[:, None, :, :]) @ self._combine  # (7, 3, 3, 2N): Q*
         u = u / u[:, 2:, 2:]
@@ -720,13 +727,13 @@ def refine_pose(
     r = D[0] if D is not None else prob.invalid()
     it = 0
     if D is not None:
-        B = (D @ D.T) * _FD_SCALE2  # [[r^T r, (J^T r)^T], [J^T r, J^T J]]
+        B = D @ D.T  # [[r^T r, h (J^T r)^T], [h J^T r, h^2 J^T J]]
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007 (reported below)
         if D is None:  # the start puts a marker behind the camera
             break
         cost = B[0, 0]
         H = B[1:, 1:]
-        dH = H.diagonal() + 1e-12  # (6,) the LM scaling diag(J^T J)
+        dH = H.diagonal() + _FD_STEP**2 * 1e-12  # (6,) the LM scaling h^2 diag(J^T J)
         done = True
         for _ in range(6):
             A = H.copy()
@@ -735,17 +742,18 @@ def refine_pose(
             if not ok:
                 lam *= 10.0
                 continue
-            delta = -x[:, 0]
+            x = x[:, 0]  # (J^T J + lambda diag(J^T J))^-1 J^T r / h
+            delta = x * -_FD_STEP
             step = math.sqrt(float(delta @ delta))
             if not step >= cfg.step_tol:  # converged (or not finite)
                 break
             cand = _apply_step(cMh, delta)
             if step < cfg.converged_step:  # the last step: its residuals by the linear model
-                cMh, r = cand, r + (delta * (1.0 / _FD_STEP)) @ D[1:]
+                cMh, r = cand, r - x @ D[1:]
                 break
             D_new = prob.stacked(cand)
             if D_new is not None:
-                B_new = (D_new @ D_new.T) * _FD_SCALE2
+                B_new = D_new @ D_new.T
                 c_new = B_new[0, 0]
                 if c_new <= cost:
                     done = cost - c_new <= 1e-6 * cost + 1e-14
