@@ -232,7 +232,8 @@ def _cull_out_of_view(
     if cam.orthographic:
         return
     pos, fwd, up = (np.array(v, dtype=float) for v in (cam.pos, cam.forward, cam.up))
-    right = np.cross(fwd, up)
+    (fx, fy, fz), (ux, uy, uz) = fwd.tolist(), up.tolist()
+    right = np.array([fy * uz - fz * uy, fz * ux - fx * uz, fx * uy - fy * ux])  # fwd x up
     near, far = float(cam.frustum_near), float(cam.frustum_far)
     bottom, top = float(cam.frustum_bottom), float(cam.frustum_top)
     # mjr_render takes the half width from the viewport's aspect when the camera has none
@@ -240,17 +241,28 @@ def _cull_out_of_view(
     half = max(float(cam.frustum_width), 0.5 * aspect * (top - bottom))
     left, rgt = cam.frustum_center - half, cam.frustum_center + half
     geoms = scene.geoms[: scene.ngeom]
-    slots = [i for i, g in enumerate(geoms) if g.objtype == _GEOM and g.type != _PLANE]
-    ids = [geoms[i].objid for i in slots]
+    slots, ids = [], []
+    for i, g in enumerate(geoms):
+        if g.objtype == _GEOM and g.type != _PLANE:
+            slots.append(i)
+            ids.append(g.objid)
+    # the frustum's six planes: inward unit normals (columns, world frame) and offsets [m]
+    normals = np.array(
+        [
+            fwd,
+            -fwd,
+            (near * right - left * fwd) / math.hypot(near, left),
+            (rgt * fwd - near * right) / math.hypot(near, rgt),
+            (near * up - bottom * fwd) / math.hypot(near, bottom),
+            (top * fwd - near * up) / math.hypot(near, top),
+        ]
+    ).T
+    offsets = np.array([near, -far, 0.0, 0.0, 0.0, 0.0])
     c = data.geom_xpos[ids] - pos  # (n, 3) geom centres from the camera [m]
     r = model.geom_rbound[ids] + CULL_MARGIN
-    x, y, z = c @ right, c @ up, c @ fwd  # in the camera frame (z along the view)
-    seen = (z + r > near) & (z - r < far)  # and each side plane: signed distance > -r
-    seen &= (x * near - left * z) / math.hypot(near, left) > -r
-    seen &= (rgt * z - x * near) / math.hypot(near, rgt) > -r
-    seen &= (y * near - bottom * z) / math.hypot(near, bottom) > -r
-    seen &= (top * z - y * near) / math.hypot(near, top) > -r
-    for k in np.flatnonzero(~seen):
+    # seen: the bounding sphere reaches inside every plane (signed distance > -r)
+    seen = (c @ normals - offsets > -r[:, None]).all(axis=1)
+    for k in np.flatnonzero(~seen).tolist():
         geoms[slots[k]].type = _NONE
     corners = [fwd * near + right * u + up * v for u in (left, rgt) for v in (bottom, top)]
     hidden = floor is not None and _floor_fills_view(
