@@ -394,6 +394,58 @@ def _line_jacobians(
     return Dq
 
 
+@dataclass(frozen=True)
+class _EdgeLines:
+    """The edge sites of one solve grouped by model line (:func:`solve_pose`)."""
+
+    starts: np.ndarray  # (L,) index of each line's first site
+    lid: np.ndarray  # (N,) each site's line
+    ref: np.ndarray  # (L, 2) [px] each line's first site: the origin of its moments
+    h: np.ndarray  # (N, 3) (m - ref, 1) per site
+    hh: np.ndarray  # (N, 9) h h^T per site, flattened
+    ends: np.ndarray  # (L, 2, 3) [m] each line's end points in o
+
+    def residuals(self, Dq: np.ndarray) -> np.ndarray:
+        """(N,) [px] the sites' residuals ``q_l . h_i`` from the lines' ``[D | q]``."""
+        return (self.h * Dq[self.lid, :, 6]).sum(axis=1)
+
+    def normal_matrix(self, Dq: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """(7, 7) ``sum_l [D_l | q_l]^T S_l [D_l | q_l]`` with the sites' weights ``w``:
+        ``[[L^T W L, L^T W r], [., r^T W r]]`` of the stacked edge residuals."""
+        S = np.add.reduceat(self.hh * w[:, None], self.starts).reshape(-1, 3, 3)
+        return Dq.reshape(-1, 7).T @ (S @ Dq).reshape(-1, 7)
+
+
+def _edge_lines(
+    P0: np.ndarray | None,
+    P1: np.ndarray | None,
+    m: np.ndarray | None,
+    line: np.ndarray | None,
+) -> _EdgeLines:
+    """:class:`_EdgeLines` of the sites ``m`` (N, 2) [px] on the model lines ``P0``-``P1``
+    (N, 3) [m]; ``line`` (N,) the sites' line ids, None: told apart by their end points."""
+    ne = 0 if m is None else len(m)
+    if not ne:
+        starts, lid = np.zeros(0, int), np.zeros(0, int)
+    elif line is not None:
+        new = np.empty(ne, dtype=bool)
+        new[0] = True
+        np.not_equal(line[1:], line[:-1], out=new[1:])
+        starts, lid = np.flatnonzero(new), np.cumsum(new) - 1
+    else:
+        starts, lid = _line_runs(P0, P1)  # type: ignore[arg-type]
+    ref = m[starts] if ne else np.zeros((0, 2))  # type: ignore[index]
+    h = np.ones((ne, 3))
+    if ne:
+        h[:, :2] = m - ref[lid]  # type: ignore[operator]
+    hh = (h[:, :, None] * h[:, None, :]).reshape(ne, 9)
+    ends = np.empty((len(starts), 2, 3))
+    if ne:
+        ends[:, 0] = P0[starts]  # type: ignore[index]
+        ends[:, 1] = P1[starts]  # type: ignore[index]
+    return _EdgeLines(starts, lid, ref, h, hh, ends)
+
+
 def solve_pose(
     cMo0: np.ndarray,
     K: CameraIntrinsics,
@@ -430,27 +482,9 @@ def solve_pose(
     wp = np.array([cfg.prior_translation] * 3 + [cfg.prior_rotation] * 3)
     prior = bool(wp.any())
     acc = np.zeros(6)  # accumulated twist from the start pose (first order)
-    # per solve: the sites' lines (runs), their moments' vectors h, the points to project
-    if not ne:
-        starts, lid = np.zeros(0, int), np.zeros(0, int)
-    elif edge_line is not None:
-        new = np.empty(ne, dtype=bool)
-        new[0] = True
-        np.not_equal(edge_line[1:], edge_line[:-1], out=new[1:])
-        starts, lid = np.flatnonzero(new), np.cumsum(new) - 1
-    else:
-        starts, lid = _line_runs(edge_P0, edge_P1)  # type: ignore[arg-type]
-    nl = len(starts)
-    ref = edge_m[starts] if ne else np.zeros((0, 2))  # type: ignore[index]
-    h = np.ones((ne, 3))
-    if ne:
-        h[:, :2] = edge_m - ref[lid]  # type: ignore[operator]
-    hh = (h[:, :, None] * h[:, None, :]).reshape(ne, 9)
-    ends = np.empty((nl, 2, 3))
-    if ne:
-        ends[:, 0] = edge_P0[starts]  # type: ignore[index]
-        ends[:, 1] = edge_P1[starts]  # type: ignore[index]
-    X = np.concatenate([ends.reshape(-1, 3), np.zeros((0, 3)) if klt_X is None else klt_X])
+    lines = _edge_lines(edge_P0, edge_P1, edge_m, edge_line)
+    nl = len(lines.starts)
+    X = np.concatenate([lines.ends.reshape(-1, 3), np.zeros((0, 3)) if klt_X is None else klt_X])
     C = _projection_matrix(K)
     Jk = np.empty((2 * nk, 7))  # KLT rows [L | r]
 
@@ -458,7 +492,7 @@ def solve_pose(
         """Pixels and interaction matrices of ``X`` (line ends a, b interleaved, then the
         KLT anchors) at ``cMo``, and the lines' ``[D | q]`` (:func:`_line_jacobians`)."""
         uv, L = _project_points(X @ cMo[:3, :3].T + cMo[:3, 3], C)
-        return uv, L, _line_jacobians(uv, L, nl, ref, jacobian)
+        return uv, L, _line_jacobians(uv, L, nl, lines.ref, jacobian)
 
     for it in range(1, cfg.max_iterations + 1):  # noqa: B007
         if not ne and not nk:
@@ -466,10 +500,9 @@ def solve_pose(
         uv, L, Dq = project()
         Ha = np.zeros((7, 7))
         if ne:
-            re = (h * Dq[lid, :, 6]).sum(axis=1)
+            re = lines.residuals(Dq)
             we = tukey_weights(re, cfg.min_sigma_edge)
-            S = np.add.reduceat(hh * we[:, None], starts).reshape(nl, 3, 3)
-            Ha = Dq.reshape(-1, 7).T @ (S @ Dq).reshape(-1, 7)
+            Ha = lines.normal_matrix(Dq, we)
         if nk:
             rk = (uv[2 * nl :] - klt_m).reshape(-1)
             Jk[:, :6] = L[2 * nl :].reshape(-1, 6)
@@ -494,7 +527,7 @@ def solve_pose(
     if ne or nk:
         uv, _, Dq = project(jacobian=False)
         if ne:
-            re = (h * Dq[lid, :, 6]).sum(axis=1)
+            re = lines.residuals(Dq)
         if nk:
             rk = (uv[2 * nl :] - klt_m).reshape(-1)
     rms, cov = _residual_statistics(we, re, wk, rk, np.ascontiguousarray(H))
