@@ -162,28 +162,37 @@ def test_no_video_skips_the_video(tmp_path: Path) -> None:
     assert "video" not in report and "video_frames" not in report
 
 
-def test_a_video_worker_that_dies_costs_the_video_not_the_run(tmp_path: Path) -> None:
-    """The video renders in a process of its own (pepper_task/video.py): when it dies
-    mid-run the next frame's hand-over fails, the video stops there and finish() reports
-    the error (and the frames handed over) instead of raising; the cut video keeps its
-    partial name."""
+def _small_video(out: Path):
+    """(world, video, feed): a seed-0 world, a 64x48 MissionVideo of it into ``out`` taking
+    a frame every control period, and ``feed(n)`` handing it ``n`` frames."""
     from pepper_task.video import MissionVideo
     from sim.video_camera import FollowCamera
     from sim.world import World, WorldConfig
 
     world = World(WorldConfig(seed=0))
     camera = FollowCamera(world, FollowCameraConfig(width=64, height=48, period=0.05))
-    video = MissionVideo(tmp_path, camera, lambda stage, errors: "")
-    for _ in range(3):
-        video(None, world.time, "base_servo", {})
-        world.step_control()
+    video = MissionVideo(out, camera, lambda stage, errors: "")
+
+    def feed(n: int) -> None:
+        for _ in range(n):
+            video(None, world.time, "base_servo", {})
+            world.step_control()
+
+    return world, video, feed
+
+
+def test_a_video_worker_that_dies_costs_the_video_not_the_run(tmp_path: Path) -> None:
+    """The video renders in a process of its own (pepper_task/video.py): when it dies
+    mid-run the next frame's hand-over fails, the video stops there and finish() reports
+    the error (and the frames handed over) instead of raising; the cut video keeps its
+    partial name."""
+    world, video, feed = _small_video(tmp_path)
+    feed(3)
     video._flush(wait=True)  # the worker is spawned from a thread; the frames waited for it
     assert video.frames == 3 and not video.error
     video._worker.kill()
     video._worker.join()
-    for _ in range(3):
-        video(None, world.time, "base_servo", {})  # a closed pipe: one error, no raise
-        world.step_control()
+    feed(3)  # a closed pipe: one error, no raise
     result = video.finish()
     assert "video_error" in result and "BrokenPipeError" in result["video_error"]
     assert result["video_frames"] == 3
@@ -197,22 +206,14 @@ def test_a_video_worker_that_cannot_start_costs_the_video_not_the_run(tmp_path, 
     why (no partial file, no raise)."""
     import multiprocessing
 
-    from pepper_task.video import MissionVideo
-    from sim.video_camera import FollowCamera
-    from sim.world import World, WorldConfig
-
     class NoSpawn:
         def __init__(self, *args, **kwargs):
             raise OSError("no processes left")
 
     ctx = multiprocessing.get_context("spawn")
     monkeypatch.setattr(ctx, "Process", NoSpawn)
-    world = World(WorldConfig(seed=0))
-    camera = FollowCamera(world, FollowCameraConfig(width=64, height=48, period=0.05))
-    video = MissionVideo(tmp_path, camera, lambda stage, errors: "")
-    for _ in range(3):
-        video(None, world.time, "base_servo", {})
-        world.step_control()
+    world, video, feed = _small_video(tmp_path)
+    feed(3)
     result = video.finish()
     assert result["video_error"] == "video worker not started: OSError: no processes left"
     assert result["video_frames"] == 0 and video._pending == []
