@@ -17,7 +17,7 @@ the wheel odometry of a real robot would be (it drifts on a real robot, and unde
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -52,6 +52,33 @@ class DepthFrame:
     stamp: float  # [s]
     intrinsics: CameraIntrinsics
     seq: int
+
+
+@dataclass(frozen=True)
+class SentFrame:
+    """A frame a camera has sent (its ``name``, ``stamp`` and ``seq`` known), whose pixels
+    :meth:`load` reads: a simulated camera renders them only then, so a link that carries
+    every frame (:class:`sim.realism.RealisticRobot`) renders only those delivered
+    (issue #17). ``load`` returns the :class:`CameraFrame` or :class:`DepthFrame`, the same
+    object on every call."""
+
+    name: str
+    stamp: float  # [s] exposure
+    seq: int
+    load: Callable[[], CameraFrame | DepthFrame]
+
+
+def sent_frame(robot: RobotInterface, name: str) -> SentFrame | None:
+    """The newest frame of camera ``name`` (``"CameraDepth"``: the depth camera) as a
+    :class:`SentFrame`: the robot's own ``sent_frame`` when it offers one (rendering
+    deferred), else its ``camera_frame`` / ``depth_frame``, read now."""
+    own = getattr(robot, "sent_frame", None)
+    if own is not None:
+        return own(name)
+    frame = robot.depth_frame() if name == "CameraDepth" else robot.camera_frame(name)
+    if frame is None:
+        return None
+    return SentFrame(frame.name, frame.stamp, frame.seq, lambda: frame)
 
 
 @runtime_checkable

@@ -58,7 +58,7 @@ import numpy as np
 from core.camera import CameraIntrinsics
 from core.errors import ConfigError
 from core.model import ARM_AND_HEAD_JOINTS
-from core.robot import CameraFrame, DepthFrame, check_joint_names
+from core.robot import CameraFrame, DepthFrame, SentFrame, check_joint_names, sent_frame
 
 PRESETS = ("ideal", "pepper")
 RANGES = ("depth_range_m", "box_mass_kg", "box_friction", "grip_scale")  # (lo, hi) fields
@@ -457,8 +457,9 @@ def _nominal(world: Any, field: str, index: int, value: np.ndarray) -> np.ndarra
 class _Stream:
     """Delivery state of one camera stream: what was delivered, what is still on the link."""
 
-    delivered: Any = None  # the frame the controller sees as the newest
-    pending: list[tuple[Any, float]] = dataclasses.field(default_factory=list)  # (frame, at)
+    delivered: Any = None  # the frame the controller sees as the newest (loaded)
+    # (frame, arrival time [s]) on the link, not yet loaded
+    pending: list[tuple[SentFrame, float]] = dataclasses.field(default_factory=list)
     last_inner_seq: int = -1
 
 
@@ -671,10 +672,13 @@ class RealisticRobot:
         """Put the camera's newest frame on the link, once: lost with ``drop_prob``, else
         arriving ``U(0, jitter_s)`` after the world's latency. Called every control period
         for the streams the controller uses, so frames flow whether or not it polls (a
-        NAOqi video proxy keeps the newest frame: after a pause the next poll is fresh)."""
+        NAOqi video proxy keeps the newest frame: after a pause the next poll is fresh). A
+        frame travels unrendered (:class:`core.robot.SentFrame`): only one a poll delivers is
+        rendered, so a stream nobody reads (the bottom camera while the arm rises) costs no
+        rendering; the draws are the same either way."""
         p = self.profile
         st = self._streams.setdefault(name, _Stream())
-        frame = self.inner.depth_frame() if name == "CameraDepth" else self.inner.camera_frame(name)
+        frame = sent_frame(self.inner, name)  # rendered only if delivered (_deliver)
         if frame is not None and frame.seq != st.last_inner_seq:
             st.last_inner_seq = frame.seq
             if not (p.drop_prob > 0 and self._rng.random() < p.drop_prob):  # else: lost
@@ -694,7 +698,7 @@ class RealisticRobot:
             newest = max(arrived, key=lambda i: st.pending[i][0].seq)
             seq = st.pending[newest][0].seq
             if st.delivered is None or seq > st.delivered.seq:
-                st.delivered = st.pending[newest][0]
+                st.delivered = st.pending[newest][0].load()
             st.pending = [(f, at) for f, at in st.pending if f.seq > seq]
         return st.delivered
 

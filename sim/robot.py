@@ -35,7 +35,7 @@ import numpy as np
 from core.camera import CameraIntrinsics
 from core.errors import ConfigError
 from core.model import COMMANDABLE_JOINTS, read_velocity_limits
-from core.robot import CameraFrame, DepthFrame, check_joint_names
+from core.robot import CameraFrame, DepthFrame, SentFrame, check_joint_names
 from sim.world import INTRINSICS, PEPPER_XML, World
 
 COMMANDABLE: tuple[str, ...] = COMMANDABLE_JOINTS
@@ -230,6 +230,26 @@ class SimRobot:
             return None
         depth, stamp, seq = got
         return DepthFrame("CameraDepth", depth, stamp, INTRINSICS["CameraDepth"], seq)
+
+    def sent_frame(self, name: str) -> SentFrame | None:
+        """The newest frame of camera ``name`` that has arrived by now (``"CameraDepth"``:
+        the depth camera), rendered only when it is loaded (:class:`core.robot.SentFrame`)."""
+        if name not in ("CameraBottom", "CameraTop", "CameraDepth"):
+            raise ConfigError(f"unknown camera {name!r}")
+        got = self.world.available(name)
+        if got is None:
+            return None
+        stamp, seq, image = got
+        intr = INTRINSICS[name]
+        kind = DepthFrame if name == "CameraDepth" else CameraFrame
+        frames: list[CameraFrame | DepthFrame] = []
+
+        def load() -> CameraFrame | DepthFrame:
+            if not frames:
+                frames.append(kind(name, image(), stamp, intr, seq))
+            return frames[0]
+
+        return SentFrame(name, stamp, seq, load)
 
     def camera_intrinsics(self, name: str = "CameraBottom") -> CameraIntrinsics:
         """Intrinsics of a camera."""

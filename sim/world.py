@@ -172,6 +172,7 @@ class _Snapshot:
     qpos: np.ndarray
     mocap_pos: np.ndarray
     mocap_quat: np.ndarray
+    light: float  # World.light_factor at the exposure
     image: np.ndarray | None = None
 
 
@@ -651,6 +652,7 @@ class World:
                         d.qpos.copy(),
                         d.mocap_pos.copy(),
                         d.mocap_quat.copy(),
+                        self.light_factor,
                     )
                 )
                 stream.next_seq += 1
@@ -676,6 +678,18 @@ class World:
         return self._renderer.rgb(scene, width, height)
 
     def _render_snapshot(self, stream: _CameraStream, snap: _Snapshot) -> np.ndarray:
+        """The image of ``snap``: the scene and the light as they were at its exposure
+        (rendering may come later: :meth:`available`)."""
+        if snap.light != self.light_factor:
+            now = self.light_factor
+            self.set_light(snap.light)
+            try:
+                return self._render_scene(stream, snap)
+            finally:
+                self.set_light(now)
+        return self._render_scene(stream, snap)
+
+    def _render_scene(self, stream: _CameraStream, snap: _Snapshot) -> np.ndarray:
         rd = self._render_data
         rd.qpos[:] = snap.qpos
         rd.mocap_pos[:] = snap.mocap_pos
@@ -693,15 +707,30 @@ class World:
 
     def latest(self, name: str) -> tuple[np.ndarray, float, int] | None:
         """(image, stamp, seq) of the newest frame of camera ``name`` available now, or None."""
+        got = self.available(name)
+        if got is None:
+            return None
+        stamp, seq, image = got
+        return image(), stamp, seq
+
+    def available(self, name: str) -> tuple[float, int, Callable[[], np.ndarray]] | None:
+        """(stamp, seq, image) of the newest frame of camera ``name`` available now, or
+        None, unrendered: ``image()`` renders it on its first call (the scene as it was
+        exposed, whenever that call comes) and returns that same array on every call, so a
+        frame nobody looks at costs no rendering (issue #17)."""
         stream = self.streams.get(name)
         if stream is None:
             raise ConfigError(f"unknown camera {name!r}; choose from {', '.join(self.streams)}")
         now = self.time + 1e-9
         for snap in reversed(stream.snapshots):
             if snap.stamp + stream.config.latency <= now:
-                if snap.image is None:
-                    snap.image = self._render_snapshot(stream, snap)
-                return snap.image, snap.stamp, snap.seq
+
+                def image(stream: _CameraStream = stream, snap: _Snapshot = snap) -> np.ndarray:
+                    if snap.image is None:
+                        snap.image = self._render_snapshot(stream, snap)
+                    return snap.image
+
+                return snap.stamp, snap.seq, image
         return None
 
     def render_now(

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from core.camera import CameraIntrinsics
+from core.errors import ConfigError
 from core.frames import inv
 from sim.ground_truth import GroundTruth
 from sim.robot import SimRobot
@@ -187,6 +188,43 @@ def test_frame_rate_latency_and_lazy_frames():
         assert f.seq == pytest.approx(f.stamp * fps)
         seqs.append(f.seq)
     assert seqs == sorted(seqs) and seqs[-1] == int(np.floor((robot.time - lat) * fps + 1e-9))
+
+
+def test_a_sent_frame_renders_on_load_with_the_light_of_its_exposure(monkeypatch):
+    """``sent_frame`` renders nothing until loaded, then once; a frame loaded after a light
+    change still shows the light it was exposed under, the next exposure the new one."""
+    world = World(WorldConfig(seed=0, randomize=False, person="absent"))
+    robot = SimRobot(world)
+    renders = []
+    draw = World._render_scene
+
+    def counted(self, stream, snap):
+        renders.append(snap.seq)
+        return draw(self, stream, snap)
+
+    monkeypatch.setattr(World, "_render_scene", counted)
+    for _ in range(3):
+        robot.advance()
+    sent = robot.sent_frame("CameraBottom")
+    assert sent is not None and sent.stamp + world.config.bottom_camera.latency <= world.time
+    bright = float(world.render_now("CameraBottom").mean())
+    t_change = world.time
+    world.set_light(0.5 * world.light_factor)
+    assert renders == []  # not rendered yet
+    frame = sent.load()
+    assert sent.load() is frame and renders == [sent.seq]  # rendered once
+    assert frame.seq == sent.seq and frame.stamp == sent.stamp
+    assert abs(float(frame.image.mean()) - bright) < 0.01 * bright
+    later = None
+    while later is None or later.stamp < t_change:
+        robot.advance()
+        later = robot.sent_frame("CameraBottom")
+    assert float(later.load().image.mean()) < 0.8 * bright
+    assert world.light_factor == pytest.approx(0.5)  # the old light was only borrowed
+    depth = robot.sent_frame("CameraDepth")
+    assert depth is not None and depth.load().depth.shape == (120, 160)
+    with pytest.raises(ConfigError, match="unknown camera"):
+        robot.sent_frame("CameraSide")
 
 
 def test_culled_frames_equal_full_ones_pixel_for_pixel(monkeypatch):

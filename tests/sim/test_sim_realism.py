@@ -239,8 +239,15 @@ def test_auto_exposure_adapts_with_its_lag_after_a_light_change(world) -> None:
     """Light halved: the image darkens at once, then the gain recovers it with tau."""
     robot = RealisticRobot(SimRobot(world), _custom(auto_exposure=True, ae_tau_s=0.5))
     before = float(_two_frames(robot)[1].image.mean())
+    t_change = world.time
     world.set_light(0.5 * world.light_factor)
-    first = float(_two_frames(robot)[0].image.mean())
+    seen = []  # (stamp, mean) of the frames delivered after the change
+    while not seen or seen[-1][0] < t_change:
+        robot.advance()
+        f = robot.camera_frame()
+        if f is not None and (not seen or f.stamp > seen[-1][0]):
+            seen.append((f.stamp, float(f.image.mean())))
+    first = seen[-1][1]  # the first exposed under the new light: darker at once
     assert first < 0.8 * before
     for _ in range(round(2.0 / robot.control_dt)):  # 4 tau
         robot.advance()
