@@ -7,7 +7,10 @@ the measured arm joint velocities [rad/s] and the measured base twist [m/s, rad/
 The margins are fixed (:data:`MARGINS`) rather than found by ``tight_layout``, which draws
 every figure once more to measure its labels: that was a third of the plots' time (issue
 #17, about 0.4 s of a run's CPU). ``pepper-task run`` draws them in a :class:`PlotWorker`
-process started with the run, so that importing matplotlib overlaps the mission.
+process started with the run, so that importing matplotlib overlaps the mission, and a servo
+stage's figure is drawn there as soon as the stage ends (:class:`StagePlotFeed`): only the
+last stage's and the mission's figures are left when the mission ends. A figure drawn early
+is drawn again at the end if its stage ran again since (a grasp retry).
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ SERVO_STAGES = {
 MARGINS = {"left": 0.1, "right": 0.9, "top": 0.96, "bottom": 0.07, "hspace": 0.18}
 MISSION_MARGINS = {"left": 0.17, "right": 0.97, "top": 0.9, "bottom": 0.17}
 DPI = 80
+# zlib level 1: a quarter of the figures' drawing time was PIL's PNG encoder at its default
+# level 6 (0.22 of 1.4 s for a run's four figures), for files ~1.3x the size
+PNG_OPTIONS = {"compress_level": 1}
 
 
 DRAW_TIMEOUT = 120.0  # [s] for the plot worker to draw a run's figures
@@ -63,27 +69,41 @@ class PlotData:
 
 
 def _plot_worker(conn: Connection) -> None:
-    """The plot process: matplotlib imported while the mission runs, then one request
-    ``(out, PlotData)`` answered with ``("ok", written)`` or ``("error", message)``."""
+    """The plot process: matplotlib imported while the mission runs, then requests
+    ``("stage", out, label, PlotData)`` (draw that stage's figure now, no reply) and one
+    ``("all", out, PlotData)`` answered with ``("ok", written)`` or ``("error", message)``:
+    every figure, the stage figures drawn earlier from the same ticks kept."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run ends itself on Ctrl-C
     import matplotlib.backends.backend_agg
     import matplotlib.figure  # noqa: F401
 
-    try:
-        msg = conn.recv()
-    except (EOFError, OSError):
+    drawn: dict[str, tuple] = {}  # stage label -> fingerprint of the ticks its figure shows
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        if msg[0] == "stage":
+            _, out, label, data = msg
+            drawn.pop(label, None)
+            try:
+                if write_stage_plot(Path(out), data, label) is not None:
+                    drawn[label] = stage_fingerprint(data, label)
+            except Exception:  # drawn again, and its error reported, with the rest
+                pass
+            continue
+        _, out, data = msg
+        try:
+            reply: tuple[str, Any] = ("ok", write_plots(Path(out), data, drawn))
+        except Exception as exc:
+            reply = ("error", f"{type(exc).__name__}: {exc}")
+        try:
+            conn.send(reply)
+        except (BrokenPipeError, EOFError, OSError):
+            pass
         return
-    if msg is None:
-        return
-    out, data = msg
-    try:
-        reply: tuple[str, Any] = ("ok", write_plots(Path(out), data))
-    except Exception as exc:
-        reply = ("error", f"{type(exc).__name__}: {exc}")
-    try:
-        conn.send(reply)
-    except (BrokenPipeError, EOFError, OSError):
-        pass
 
 
 class PlotWorker:
@@ -108,6 +128,17 @@ class PlotWorker:
         except Exception:  # no worker: draw() draws in this process
             self._conn = self._proc = None
 
+    def submit_stage(self, out: Path, label: str, data: PlotData) -> None:
+        """Have the worker draw stage ``label``'s figure into ``out`` now, while the run goes
+        on (:class:`StagePlotFeed`); :meth:`submit` keeps it unless that stage ran again.
+        Nothing happens without a worker: :meth:`result` then draws everything."""
+        conn = self._conn
+        if conn is not None:
+            try:
+                conn.send(("stage", str(out), label, data))
+            except (BrokenPipeError, EOFError, OSError):
+                self.close()
+
     def submit(self, out: Path, data: PlotData) -> None:
         """Hand the plots of ``out`` to the worker, which draws them while this process
         goes on (the run closes its video meanwhile); :meth:`result` collects them."""
@@ -115,7 +146,7 @@ class PlotWorker:
         conn = self._conn
         if conn is not None:
             try:
-                conn.send((str(out), data))
+                conn.send(("all", str(out), data))
             except (BrokenPipeError, EOFError, OSError):
                 self.close()  # the worker is gone: result() draws here
 
@@ -167,49 +198,93 @@ class PlotWorker:
                 proc.join()
 
 
-def write_plots(out: Path, data: PlotData) -> list[str]:
-    """Write ``plot_<stage>.png`` for each servo stage that ran and ``plot_mission.png``."""
+class StagePlotFeed:
+    """A :class:`pepper_task.recorder.Recorder` listener: when a servo stage ends (the
+    recorded stage moves on from it), its figure is handed to ``plotter``
+    (:meth:`PlotWorker.submit_stage`) with the data recorded so far."""
+
+    def __init__(self, plotter: PlotWorker, out: Path, recorder: Any) -> None:
+        self.plotter = plotter
+        self.out = out
+        self.recorder = recorder
+        self._stage = ""
+
+    def __call__(self, root: Any, t: float, stage: str, errors: dict[str, float]) -> None:
+        ended, self._stage = self._stage, stage
+        if ended != stage and ended in SERVO_STAGES:
+            self.plotter.submit_stage(self.out, ended, PlotData.of(self.recorder))
+
+
+def stage_fingerprint(data: PlotData, label: str) -> tuple:
+    """What stage ``label``'s figure shows of ``data``: its ticks' count, first and last
+    time (a stage that ran again has more ticks; its ticks never change once recorded)."""
+    t = [ti for ti, s in zip(data.series["t"], data.series_stage) if s == label]
+    return (len(t), t[0], t[-1]) if t else (0,)
+
+
+def write_stage_plot(out: Path, data: PlotData, label: str) -> str | None:
+    """Write ``plot_<label>.png`` of servo stage ``label``; its file name, or None when the
+    stage has no ticks in ``data``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    prefix, title = SERVO_STAGES[label]
+    t = np.asarray(data.series["t"])
+    sel = np.asarray(data.series_stage) == label
+    if t.size == 0 or not np.any(sel):
+        return None
+    qdot = np.asarray(data.qdot)
+    vbase = np.asarray(data.vbase)
+    names = list(data.joint_names)
+    arm_idx = [names.index(j) for j in ARM if j in names]
+    fig = Figure(figsize=(8, 8))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots(3, 1, sharex=True)
+    fig.subplots_adjust(**MARGINS)
+    ts = t[sel]
+    et = np.asarray(data.series[f"{prefix}_t"])[sel] * 1000.0
+    er = np.degrees(np.asarray(data.series[f"{prefix}_r"])[sel])
+    ax[0].plot(ts, et, label="|t| [mm]")
+    ax0b = ax[0].twinx()
+    ax0b.plot(ts, er, color="tab:red", label="theta [deg]")
+    ax[0].set_ylabel("|t| [mm]")
+    ax0b.set_ylabel("theta [deg]", color="tab:red")
+    ax[0].set_title(f"{title}: task error")
+    for i in arm_idx:
+        ax[1].plot(ts, qdot[sel, i], label=names[i])
+    ax[1].set_ylabel("joint velocity [rad/s]")
+    ax[1].legend(fontsize=7, loc="upper right")
+    for i, lab in enumerate(("vx [m/s]", "vy [m/s]", "wz [rad/s]")):
+        ax[2].plot(ts, vbase[sel, i], label=lab)
+    ax[2].set_ylabel("base twist")
+    ax[2].set_xlabel("simulation time [s]")
+    ax[2].legend(fontsize=7, loc="upper right")
+    path = out / f"plot_{label}.png"
+    fig.savefig(path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
+    return path.name
+
+
+def write_plots(out: Path, data: PlotData, drawn: dict[str, tuple] | None = None) -> list[str]:
+    """Write ``plot_<stage>.png`` for each servo stage that ran and ``plot_mission.png``;
+    a stage in ``drawn`` (label -> :func:`stage_fingerprint` of the data its file was drawn
+    from) whose ticks are still those is kept as drawn."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     t = np.asarray(data.series["t"])
     if t.size == 0:
         return []
-    stage = np.asarray(data.series_stage)
-    qdot = np.asarray(data.qdot)
-    vbase = np.asarray(data.vbase)
-    names = list(data.joint_names)
-    arm_idx = [names.index(j) for j in ARM if j in names]
+    drawn = drawn or {}
     written = []
-    for label, (prefix, title) in SERVO_STAGES.items():
-        sel = stage == label
-        if not np.any(sel):
+    for label in SERVO_STAGES:
+        fingerprint = stage_fingerprint(data, label)
+        if fingerprint[0] and drawn.get(label) == fingerprint:
+            written.append(f"plot_{label}.png")
             continue
-        fig = Figure(figsize=(8, 8))
-        FigureCanvasAgg(fig)
-        ax = fig.subplots(3, 1, sharex=True)
-        fig.subplots_adjust(**MARGINS)
-        ts = t[sel]
-        et = np.asarray(data.series[f"{prefix}_t"])[sel] * 1000.0
-        er = np.degrees(np.asarray(data.series[f"{prefix}_r"])[sel])
-        ax[0].plot(ts, et, label="|t| [mm]")
-        ax0b = ax[0].twinx()
-        ax0b.plot(ts, er, color="tab:red", label="theta [deg]")
-        ax[0].set_ylabel("|t| [mm]")
-        ax0b.set_ylabel("theta [deg]", color="tab:red")
-        ax[0].set_title(f"{title}: task error")
-        for i in arm_idx:
-            ax[1].plot(ts, qdot[sel, i], label=names[i])
-        ax[1].set_ylabel("joint velocity [rad/s]")
-        ax[1].legend(fontsize=7, loc="upper right")
-        for i, lab in enumerate(("vx [m/s]", "vy [m/s]", "wz [rad/s]")):
-            ax[2].plot(ts, vbase[sel, i], label=lab)
-        ax[2].set_ylabel("base twist")
-        ax[2].set_xlabel("simulation time [s]")
-        ax[2].legend(fontsize=7, loc="upper right")
-        path = out / f"plot_{label}.png"
-        fig.savefig(path, dpi=DPI)
-        written.append(path.name)
+        name = write_stage_plot(out, data, label)
+        if name is not None:
+            written.append(name)
+    stage = np.asarray(data.series_stage)
     fig = Figure(figsize=(8, 3))
     FigureCanvasAgg(fig)
     ax = fig.subplots()
@@ -220,7 +295,7 @@ def write_plots(out: Path, data: PlotData) -> list[str]:
     ax.set_yticks(range(len(labels)), labels)
     ax.set_xlabel("simulation time [s]")
     ax.set_title("mission stages")
-    fig.savefig(out / "plot_mission.png", dpi=DPI)
+    fig.savefig(out / "plot_mission.png", dpi=DPI, pil_kwargs=PNG_OPTIONS)
     written.append("plot_mission.png")
     return written
 

@@ -345,7 +345,7 @@ def _robot_setup(config: Config, seed: int, opts: RunOptions) -> MissionSetup:
 
 def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) -> dict[str, Any]:
     wall0 = time.perf_counter()
-    from pepper_task.plots import PlotWorker
+    from pepper_task.plots import PlotWorker, StagePlotFeed
 
     # the plot worker imports matplotlib on the other core while the mission runs
     with PlotWorker() if write else contextlib.nullcontext() as plotter:
@@ -359,6 +359,8 @@ def _run(config: Config, seed: int, opts: RunOptions, out: Path, write: bool) ->
 
             finish_tree = start_tree_files(setup.root, out)  # graphviz beside the mission
         recorder = Recorder(out, setup.robot, setup.mission, opts.quiet, opts.gif and write)
+        if write:  # a servo stage's figure is drawn as soon as it ends
+            recorder.listeners.append(StagePlotFeed(plotter, out, recorder))
         grasp_watch = GraspWatch()
 
         def evaluate() -> dict[str, Any]:
