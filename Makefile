@@ -10,9 +10,17 @@ OUT ?= out/run
 SEED ?= 0
 JOBS ?= 2
 
-.PHONY: setup system-deps run sim-check test lint format clean
+.PHONY: setup system-deps bytecode run sim-check test lint format clean
 
-setup: system-deps $(VENV)/.installed
+PACKAGES := core pepper_task behaviours perception servo sim trees
+
+setup: system-deps $(VENV)/.installed bytecode
+
+# The project's modules compiled once, not at every start: an editable install leaves them
+# as sources, and with PYTHONDONTWRITEBYTECODE set (as in CI images) each run compiled them
+# again (~0.45 s of a mission's start, issue #17). compileall skips what is up to date.
+bytecode: $(VENV)/.installed
+	$(BIN)/python -m compileall -q $(PACKAGES)
 
 system-deps:
 	@missing=$$(for p in $(SYSTEM_PACKAGES); do \
@@ -55,3 +63,4 @@ format: setup
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache *.egg-info
+	find $(PACKAGES) tests -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -89,9 +89,10 @@ class Recorder:
 
     def __call__(self, root: py_trees.behaviour.Behaviour, tick: int) -> None:
         t = self.robot.time
-        stage = self._update_stages(statuses(root), t)
+        nodes = list(root.iterate())  # one walk of the tree per tick, for both
+        stage = self._update_stages(statuses(root, nodes), t)
         errors = {name: self.value(key) for name, key in ERROR_KEYS.items()}
-        self._log_tick(root, tick, t, stage, errors)
+        self._log_tick(nodes, tick, t, stage, errors)
         self.series["t"].append(t)
         for name, value in errors.items():
             self.series[name].append(float(value))
@@ -123,12 +124,10 @@ class Recorder:
         return stage_of(snapshot)
 
     def _log_tick(
-        self, root: Any, tick: int, t: float, stage: str, errors: dict[str, float]
+        self, tree: list[Any], tick: int, t: float, stage: str, errors: dict[str, float]
     ) -> None:
         nodes = {
-            n.name: [n.status.name, n.feedback_message]
-            for n in root.iterate()
-            if n.status != Status.INVALID
+            n.name: [n.status.name, n.feedback_message] for n in tree if n.status != Status.INVALID
         }
         line = {"tick": tick, "t": round(t, 4), "stage": stage, "nodes": nodes}
         line.update({a: (None if not math.isfinite(b) else b) for a, b in errors.items()})

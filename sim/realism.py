@@ -256,7 +256,7 @@ def _normal_table() -> np.ndarray:
 def rgb_noise(image: np.ndarray, profile: RealismProfile, rng: np.random.Generator) -> np.ndarray:
     """Shot + read noise: ``sigma^2 = read^2 + I / gain_e`` [DN^2], rounded to uint8
     (normal values from :func:`_normal_table`)."""
-    img = image.astype(np.float32)
+    img = np.asarray(image, dtype=np.float32)  # read only: a float32 image is not copied
     read2 = np.float32(profile.read_noise_dn**2)
     # in place: sd = sqrt(I / gain + read^2), then I + z sd
     if profile.shot_gain_e_per_dn > 0:
@@ -718,14 +718,21 @@ class RealisticRobot:
             self._ae_gain[frame.name], self._ae_time[frame.name] = g, frame.stamp
             gain = g
         exposure = min(p.exposure_s * max(gain, 1.0), p.ae_max_exposure_s)
-        out = img.astype(np.float32) * gain if gain != 1.0 else img
+        out = img
+        if gain != 1.0:
+            out = img.astype(np.float32)
+            out *= gain  # float32 x float32(gain), as img * gain
         if p.blur:
             du, dv = self.camera_motion_px(frame.name, exposure)
             out = motion_blur(np.asarray(out), du, dv)
         if p.read_noise_dn > 0 or p.shot_gain_e_per_dn > 0:
             cam = 0 if frame.name == "CameraBottom" else 1
             rng = np.random.default_rng([self.seed, 14, 2, cam, frame.seq])
-            out = rgb_noise(np.clip(out, 0, 255), p, rng)
+            if out is img or out.dtype != np.float32:  # the frame's own pixels stay as sent
+                out = np.clip(out, 0, 255)
+            else:  # a new float32 array of this exposure's: clipped in place
+                np.clip(out, 0, 255, out=out)
+            out = rgb_noise(out, p, rng)
         else:
             out = np.clip(np.rint(out), 0, 255).astype(np.uint8)
         return dataclasses.replace(frame, image=out)

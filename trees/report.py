@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Iterable
 
 import py_trees
 from py_trees.common import Status
@@ -12,10 +13,14 @@ from trees.recovery import Recovery, RetryEvent
 from trees.timeout import SimTimeout
 
 
-def statuses(root: py_trees.behaviour.Behaviour) -> dict[str, Status]:
-    """Status of every node by name (names must be unique in the tree)."""
+def statuses(
+    root: py_trees.behaviour.Behaviour,
+    nodes: Iterable[py_trees.behaviour.Behaviour] | None = None,
+) -> dict[str, Status]:
+    """Status of every node by name (names must be unique in the tree); ``nodes``: the
+    tree's nodes when the caller has them already (``list(root.iterate())``)."""
     out: dict[str, Status] = {}
-    for node in root.iterate():
+    for node in root.iterate() if nodes is None else nodes:
         if node.name in out:
             raise TreeError(f"node name '{node.name}' is used twice in the tree")
         out[node.name] = node.status
