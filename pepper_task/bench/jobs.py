@@ -1,8 +1,9 @@
 """The benchmarks' shared machinery: one job runner and one set of summary statistics.
 
-* :func:`run_jobs` -- ``[fn(j) for j in jobs]`` in job order, each job in its own freshly
-  spawned process (at most ``n_jobs`` at a time, BLAS/OpenMP pinned to one thread per
-  process), or here one after the other, or as Ray tasks (:class:`Executor`,
+* :func:`run_jobs` -- ``[fn(j) for j in jobs]`` in job order, each job in a fresh process of
+  its own (at most ``n_jobs`` at a time, BLAS/OpenMP pinned to one thread per process;
+  forked from a server that has imported :data:`PRELOAD` and run nothing else, where the
+  platform has one, else spawned), or here one after the other, or as Ray tasks (:class:`Executor`,
   :mod:`pepper_task.bench.ray_executor`); a crashed job becomes a record or one clear error.
   ``pepper-task bench mission``, ``bench servo`` and ``bench person`` run their trials with it.
 * :func:`add_executor_arguments`, :func:`executor_from_args` -- their ``--executor pool|ray``
@@ -61,6 +62,20 @@ def median(values: Iterable[Any], empty: float | None = None) -> float | None:
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
 #: Headless rendering as chosen here (pepper_task.gl): the workers render the same way.
 _GL_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
+
+#: What the pool's fork server imports, once (issue #17): each job's process is forked from
+#: it with these loaded rather than importing them afresh, ~1.3 s of CPU a trial (90 in a
+#: campaign). Only imports run there, so a job still starts from a fresh process's state.
+PRELOAD = (
+    "numpy",
+    "cv2",
+    "mujoco",
+    "pinocchio",
+    "py_trees",
+    "pepper_task.run_cmd",
+    "pepper_task.mission",
+    "pepper_task.bench.mission",
+)
 
 #: Where :func:`run_jobs` can run the jobs.
 EXECUTORS: tuple[str, ...] = ("pool", "ray")
@@ -151,12 +166,17 @@ def _single_threaded_children() -> Iterator[None]:
                 os.environ[k] = v
 
 
-def _child(fn: Callable[[J], R], job: J, conn: Any) -> None:
-    """Body of one spawned worker: run ``fn(job)`` and send ``("ok", result)`` or
-    ``("error", message)`` back. Ctrl-C is the parent's to handle: it ends the children."""
+def _child(fn: Callable[[J], R], job: J, conn: Any, env: dict[str, str]) -> None:
+    """Body of one worker: run ``fn(job)`` and send ``("ok", result)`` or ``("error",
+    message)`` back. ``env``: the parent's environment when it started the job (a forked
+    worker has its server's, from the server's start). Ctrl-C is the parent's to handle: it
+    ends the children."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if env != os.environ:
+        os.environ.clear()
+        os.environ.update(env)
     try:
         result = fn(job)
         message: tuple[str, Any] = ("ok", result)
@@ -242,17 +262,33 @@ def run_jobs(
     return results
 
 
+def _pool_context() -> Any:
+    """The pool's multiprocessing context: a fork server preloading :data:`PRELOAD` (no fork
+    of a process that holds GL or threads: the server is a fresh interpreter that only
+    imports), or "spawn" where there is none. The headless GL choice is made here first, as
+    the server's mujoco reads it when imported."""
+    import multiprocessing as mp
+
+    if "forkserver" not in mp.get_all_start_methods():
+        return mp.get_context("spawn")
+    from pepper_task.gl import configure_headless_gl
+
+    configure_headless_gl()
+    ctx = mp.get_context("forkserver")
+    ctx.set_forkserver_preload(list(PRELOAD))
+    return ctx
+
+
 def _run_isolated(
     fn: Callable[[J], R],
     jobs: Sequence[J],
     n_jobs: int,
     finish: Callable[[int, str, Any], None],
 ) -> None:
-    """At most ``n_jobs`` spawned processes, one job each, results through pipes."""
-    import multiprocessing as mp
+    """At most ``n_jobs`` processes, one job each, results through pipes."""
     from multiprocessing.connection import wait
 
-    ctx = mp.get_context("spawn")
+    ctx = _pool_context()
     pending = list(range(len(jobs)))[::-1]  # popped from the end: job 0 first
     running: dict[Any, tuple[int, Any]] = {}  # receiving connection -> (job index, process)
     try:
@@ -261,7 +297,8 @@ def _run_isolated(
                 while pending and len(running) < n_jobs:
                     i = pending.pop()
                     recv, send = ctx.Pipe(duplex=False)
-                    proc = ctx.Process(target=_child, args=(fn, jobs[i], send), daemon=True)
+                    args = (fn, jobs[i], send, dict(os.environ))
+                    proc = ctx.Process(target=_child, args=args, daemon=True)
                     proc.start()
                     send.close()  # the child holds the only writer: EOF when it dies
                     running[recv] = (i, proc)

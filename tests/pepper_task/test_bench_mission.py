@@ -204,6 +204,34 @@ def test_run_jobs_in_order_and_independent_of_scheduling() -> None:
     assert len(seen) == len(jobs)
 
 
+_STATE: list[int] = []  # a module global a job changes: a fresh process starts without it
+
+
+def stateful_job(job: int) -> tuple[int, str | None, bool]:
+    """(entries of _STATE after adding one, the test's variable, mujoco already imported)."""
+    import os
+    import sys
+
+    preloaded = "mujoco" in sys.modules
+    _STATE.append(job)
+    return len(_STATE), os.environ.get("PEPPER_TASK_TEST_JOB_VAR"), preloaded
+
+
+def test_pool_jobs_start_fresh_with_the_callers_environment(monkeypatch) -> None:
+    import multiprocessing as mp
+
+    monkeypatch.setenv("PEPPER_TASK_TEST_JOB_VAR", "first")
+    out = bench_jobs.run_jobs(stateful_job, [0, 1, 2], 1, progress=False)
+    assert [n for n, _, _ in out] == [1, 1, 1]  # nothing of one job is left for the next
+    assert {v for _, v, _ in out} == {"first"}
+    if "forkserver" in mp.get_all_start_methods():  # forked with the imports done
+        assert all(pre for _, _, pre in out)
+    # set after the fork server started: still what the jobs see
+    monkeypatch.setenv("PEPPER_TASK_TEST_JOB_VAR", "second")
+    out = bench_jobs.run_jobs(stateful_job, [3, 4], 2, progress=False)
+    assert out == [(1, "second", out[0][2]), (1, "second", out[1][2])]
+
+
 def flaky_trial(job: tuple[str, int]) -> dict:
     """Stand-in that raises for seed 1 and kills its own process for seed 2."""
     import os
