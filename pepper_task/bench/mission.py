@@ -9,9 +9,11 @@ calibration error, the light level and the person's path all come from that seed
 paired comparison). ``openloop`` (Pinocchio IK, no visual feedback on the hand) stands for
 the thesis's motion-planning column.
 
-Each trial runs in its own freshly spawned process (``multiprocessing`` "spawn", one task
-per child), so a trial's result depends on its seed and options only, never on which
-worker ran it or in what order; BLAS/OpenMP threads are pinned to one per process. With
+Each trial runs in a fresh process of its own (one task per child, forked from
+``multiprocessing``'s fork server that has only imported the modules of
+:data:`pepper_task.bench.jobs.PRELOAD`), so a trial's result depends on its seed and options
+only, never on which worker ran it or in what order; BLAS/OpenMP threads are pinned to one
+per process. With
 ``--executor ray`` every trial is a Ray task in a fresh worker process instead, on a local Ray
 or on the cluster at ``--ray-address`` (:mod:`pepper_task.bench.ray_executor`), with the same
 results. Results are sorted by (method, trial) before anything is written.

@@ -50,7 +50,7 @@ The controllers never read the truth: the truth sets the delivery scene up (scri
 provides the labelled test-mode box and hand trackers of the grasp watch (the mission's
 ``--perception truth``; its grasp reference is the scripted grasp, not the hand servo's
 ``oMhd``) and scores the outcome. The retract's release check runs on a real box tracker
-(CameraTop), as in ``pepper-task run``. Trials run in ``--jobs`` spawned worker processes (one GL
+(CameraTop), as in ``pepper-task run``. Trials run in ``--jobs`` fresh worker processes (one GL
 context each), or as Ray tasks with ``--executor ray`` (:mod:`pepper_task.bench.ray_executor`);
 each trial depends only on its seed and the options. The per-trial table and
 the summary are printed; ``--out`` gets the JSON.

@@ -9,7 +9,7 @@ and only when asked for, so everything else runs without it.
   with ``ray.wait`` as they complete (the progress bar and ``trials.partial.jsonl`` of
   ``bench mission`` advance as with the process pool).
 * ``max_calls=1``: every task runs in a fresh worker process that exits after it, as the
-  pool spawns one process per job, so no state survives from one trial to the next.
+  pool starts one fresh process per job, so no state survives from one trial to the next.
 * A worker lost mid-task (``os._exit``, a signal, the OOM killer, a node that died) is
   re-run by Ray up to ``max_retries`` times; if it is still lost the job is reported to
   ``finish`` as an error (``worker lost on Ray (WorkerCrashedError) after 2 retries: ...``),
