@@ -118,6 +118,12 @@ PARTIAL_NAME = "mission.partial.mp4"  # the video while the run lasts
 FINISH_TIMEOUT = 120.0  # [s] wall: the worker renders its backlog (~30 ms a frame) within it
 
 
+#: x264's "veryfast" preset (default "medium"): seed 3's 185 frames re-encoded took 1.7-1.8 s
+#: of ffmpeg CPU against 3.9-4.3 s, into a smaller file (469 KB against 490 KB at the same
+#: default CRF 23): CPU the mission shares its 2 cores with (issue #17).
+X264_PRESET = "veryfast"
+
+
 def _open_writer(path: Path, fps: float) -> Any:
     import imageio.v2 as imageio
 
@@ -129,6 +135,7 @@ def _open_writer(path: Path, fps: float) -> Any:
         pixelformat="yuv420p",
         macro_block_size=8,
         ffmpeg_log_level="error",
+        ffmpeg_params=["-preset", X264_PRESET],
     )
 
 
