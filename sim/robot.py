@@ -26,6 +26,7 @@ convention: 1 open, 0 closed) to ``1 - closed``.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -217,19 +218,13 @@ class SimRobot:
         """Newest colour frame that has arrived by now, or None."""
         if name not in ("CameraBottom", "CameraTop"):
             raise ConfigError(f"unknown colour camera {name!r}")
-        got = self.world.latest(name)
-        if got is None:
-            return None
-        image, stamp, seq = got
-        return CameraFrame(name, image, stamp, INTRINSICS[name], seq)
+        sent = self.sent_frame(name)
+        return None if sent is None else sent.load()  # type: ignore[return-value]
 
     def depth_frame(self) -> DepthFrame | None:
         """Newest depth frame that has arrived by now, or None."""
-        got = self.world.latest("CameraDepth")
-        if got is None:
-            return None
-        depth, stamp, seq = got
-        return DepthFrame("CameraDepth", depth, stamp, INTRINSICS["CameraDepth"], seq)
+        sent = self.sent_frame("CameraDepth")
+        return None if sent is None else sent.load()  # type: ignore[return-value]
 
     def sent_frame(self, name: str) -> SentFrame | None:
         """The newest frame of camera ``name`` that has arrived by now (``"CameraDepth"``:
@@ -240,15 +235,8 @@ class SimRobot:
         if got is None:
             return None
         stamp, seq, image = got
-        intr = INTRINSICS[name]
         kind = DepthFrame if name == "CameraDepth" else CameraFrame
-        frames: list[CameraFrame | DepthFrame] = []
-
-        def load() -> CameraFrame | DepthFrame:
-            if not frames:
-                frames.append(kind(name, image(), stamp, intr, seq))
-            return frames[0]
-
+        load = functools.cache(lambda: kind(name, image(), stamp, INTRINSICS[name], seq))
         return SentFrame(name, stamp, seq, load)
 
     def camera_intrinsics(self, name: str = "CameraBottom") -> CameraIntrinsics:
