@@ -44,6 +44,7 @@ well the textured model explains the image; the tracker uses it to choose betwee
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -113,8 +114,7 @@ class _Render:
 
     x0: int
     y0: int
-    face: np.ndarray  # (h, w) int8 face index of the largest coverage per pixel, -1 off the box
-    depth: np.ndarray  # (h, w) [m] depth Z of that face's point seen at each pixel
+    covered: np.ndarray  # (h, w) bool: a face covers the pixel by at least a half
     faces: list[int]  # faces present
     coverage: list[np.ndarray]  # per present face: (h, w) float32 pixel coverage c_k in [0, 1]
     layers: list[np.ndarray]  # per present face: (h, w) float32 texture T_k (extended outside)
@@ -123,13 +123,42 @@ class _Render:
     # (0 where the ray misses it)
     grads: list[tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray], np.ndarray]]
     # the same, stacked over the present faces: coverage and texture (F, h, w) float32, and
-    # with gradients (grad_u c, grad_u T) (F, 2, h, w) float32 and the depths Z_k (F, h, w)
+    # with gradients (grad_u c, grad_u T) (F, 2, h, w) float32, the depths Z_k and their
+    # inverses 1 / Z_k (0 where the ray misses) (F, h, w): keys cov, tex, gc, gt, Z, iZ
     stacks: dict[str, np.ndarray] = field(default_factory=dict)
+    # (the largest coverage per pixel (h, w), the faces' depths Z (F, h, w)) for ``face``
+    # and ``depth``, worked out when first read (the alignment reads neither)
+    _best_z: tuple[np.ndarray, np.ndarray] | None = None
+    _face_depth: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _face_and_depth(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._face_depth is None:
+            if self._best_z is None or not self.faces:
+                face = np.full(self.covered.shape, -1, np.int8)
+                self._face_depth = face, np.zeros(self.covered.shape)
+            else:
+                best, Z = self._best_z
+                j = np.argmax(self.stacks["cov"], axis=0)  # the first of equal coverages
+                face = np.array(self.faces)[j].astype(np.int8)
+                face[~self.covered] = -1
+                depth = np.where(best > 0, np.take_along_axis(Z, j[None], 0)[0], 0.0)
+                self._face_depth = face, depth
+        return self._face_depth
+
+    @property
+    def face(self) -> np.ndarray:
+        """(h, w) int8 face index of the largest coverage per pixel, -1 off the box."""
+        return self._face_and_depth()[0]
+
+    @property
+    def depth(self) -> np.ndarray:
+        """(h, w) [m] depth Z of that face's point seen at each pixel (0 off the box)."""
+        return self._face_and_depth()[1]
 
     @property
     def tex(self) -> np.ndarray:
         """(h, w) float32 coverage-weighted model grey level ``sum_k c_k T_k``."""
-        out = np.zeros(self.face.shape, np.float32)
+        out = np.zeros(self.covered.shape, np.float32)
         for c, t in zip(self.coverage, self.layers):
             out += c * t
         return out
@@ -137,7 +166,10 @@ class _Render:
 
 def _empty_render(x0: int, y0: int, h: int, w: int) -> _Render:
     """A render with no face in the box."""
-    return _Render(x0, y0, np.full((h, w), -1, np.int8), np.zeros((h, w)), [], [], [], [])
+    return _Render(x0, y0, np.zeros((h, w), bool), [], [], [], [])
+
+
+_NEXT = np.array([1, 2, 3, 0])  # the next corner of a quadrilateral
 
 
 def _edge_ramps(
@@ -147,12 +179,13 @@ def _edge_ramps(
     ``q`` (F, 4, 2) [px] over the pixel columns ``us`` (1, w) and rows ``vs`` (h, 1): the
     unit inward normals of the edge lines, ``clip(1/2 + d_i, 0, 1)`` of each pixel's signed
     distance d_i to edge i, and their product, the face's coverage (see ``render``)."""
-    e = np.roll(q, -1, axis=1) - q  # (F, 4, 2)
-    nrm = (
-        np.stack([-e[..., 1], e[..., 0]], -1)
-        / np.maximum(np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2), 1e-9)[..., None]
-    )
-    inward = np.einsum("fij,fij->fi", nrm, q.mean(axis=1, keepdims=True) - q) < 0
+    e = q[:, _NEXT] - q  # (F, 4, 2) edge vectors
+    nrm = np.empty_like(e)
+    nrm[..., 0] = -e[..., 1]
+    nrm[..., 1] = e[..., 0]
+    nrm /= np.maximum(np.sqrt(e[..., 0] ** 2 + e[..., 1] ** 2), 1e-9)[..., None]
+    d = q.mean(axis=1, keepdims=True) - q
+    inward = nrm[..., 0] * d[..., 0] + nrm[..., 1] * d[..., 1] < 0
     nrm[inward] = -nrm[inward]
     n0 = nrm[..., 0][..., None, None].astype(np.float32)  # (F, 4, 1, 1)
     n1 = nrm[..., 1][..., None, None].astype(np.float32)
@@ -161,6 +194,14 @@ def _edge_ramps(
     np.clip(ramps, 0.0, 1.0, out=ramps)
     cov = ramps[:, 0] * ramps[:, 1] * ramps[:, 2] * ramps[:, 3]
     return nrm, ramps, cov
+
+
+@functools.cache
+def _ridge(n: int, eps: float) -> np.ndarray:
+    """``eps`` x the (n, n) identity (read only: shared by every call)."""
+    out = eps * np.eye(n)
+    out.flags.writeable = False
+    return out
 
 
 class PhotometricAligner:
@@ -240,13 +281,15 @@ class PhotometricAligner:
     def roi(self, cMo: np.ndarray, K: CameraIntrinsics, pad: int) -> tuple[int, int, int, int]:
         """(x0, y0, x1, y1) pixel box around the projected corners, ``pad`` wider, clipped."""
         cX = self.model.points @ cMo[:3, :3].T + cMo[:3, 3]
-        if np.any(cX[:, 2] <= 0.02):
+        z = cX[:, 2]
+        if not z.min() > 0.02 or not np.isfinite(cX).all():
             return 0, 0, 0, 0
-        uv = K.project(cX)
-        x0 = int(max(0, np.floor(uv[:, 0].min()) - pad))
-        y0 = int(max(0, np.floor(uv[:, 1].min()) - pad))
-        x1 = int(min(K.width, np.ceil(uv[:, 0].max()) + pad + 1))
-        y1 = int(min(K.height, np.ceil(uv[:, 1].max()) + pad + 1))
+        u = K.px * cX[:, 0] / z + K.u0
+        v = K.py * cX[:, 1] / z + K.v0
+        x0 = max(0, math.floor(u.min()) - pad)
+        y0 = max(0, math.floor(v.min()) - pad)
+        x1 = min(K.width, math.ceil(u.max()) + pad + 1)
+        y1 = min(K.height, math.ceil(v.max()) + pad + 1)
         return x0, y0, max(x0, x1), max(y0, y1)
 
     def render(
@@ -306,32 +349,26 @@ class PhotometricAligner:
             return _empty_render(x0, y0, h, w)
         A, g_st, m_st = self._texel_coordinates(ks, R, t, xs, ys, Z)
         sig = self.texel_sigmas(cMo, K) if texel_sigma is None else texel_sigma
-        tex = np.stack(
-            [
-                cv2.remap(
-                    self._cell(k, float(sig[k])),
-                    m_st[i, 0],
-                    m_st[i, 1],
-                    cv2.INTER_LINEAR,
-                    borderMode=cv2.BORDER_REPLICATE,
-                )
-                for i, k in enumerate(ks.tolist())
-            ]
-        )
+        tex = np.empty(cov.shape, np.float32)
+        for i, k in enumerate(ks.tolist()):
+            cv2.remap(
+                self._cell(k, float(sig[k])),
+                m_st[i, 0],
+                m_st[i, 1],
+                cv2.INTER_LINEAR,
+                dst=tex[i],
+                borderMode=cv2.BORDER_REPLICATE,
+            )
         tex[cov <= 0] = 0.0
         grads: list = []
         if gradients:
             grads = self._gradients(ks, sig, m_st, ramps, nrm, hit, Z, den, ec, nc, g_st, A, K)
-        # the face of the largest coverage per pixel (the first of equal ones), its depth
-        j = np.argmax(cov, axis=0)
-        best = np.take_along_axis(cov, j[None], 0)[0]
-        face = ks[j].astype(np.int8)
-        face[best < 0.5] = -1
-        depth = np.where(best > 0, np.take_along_axis(Z, j[None], 0)[0], 0.0)
+        best = cov.max(axis=0)
         stacks = {"cov": cov, "tex": tex}
         if gradients:
-            stacks.update(zip(("gc", "gt", "Z"), self._grad_stacks))
-        return _Render(x0, y0, face, depth, ks.tolist(), list(cov), list(tex), grads, stacks)
+            stacks.update(zip(("gc", "gt", "Z", "iZ"), self._grad_stacks))
+        covered = best >= 0.5
+        return _Render(x0, y0, covered, ks.tolist(), list(cov), list(tex), grads, stacks, (best, Z))
 
     def _projected_faces(
         self, cMo: np.ndarray, K: CameraIntrinsics
@@ -399,7 +436,8 @@ class PhotometricAligner:
         A: np.ndarray,
         K: CameraIntrinsics,
     ) -> list:
-        """Per face (grad_u c_k, grad_u T_k, Z_k) of the batched render (see :meth:`render`)."""
+        """Per face (grad_u c_k, grad_u T_k, Z_k) of the batched render (see :meth:`render`);
+        ``m_st`` (F, 2, h, w) the pixels' texel coordinates."""
         r0, r1, r2, r3 = ramps[:, 0], ramps[:, 1], ramps[:, 2], ramps[:, 3]
         r01, r12, r02 = r0 * r1, r1 * r2, r0 * r2
         others = np.stack([r12 * r3, r02 * r3, r01 * r3, r01 * r2], 1)  # (F, 4, h, w)
@@ -413,28 +451,33 @@ class PhotometricAligner:
         gtu = np.zeros(Z.shape, np.float32)
         gtv = np.zeros(Z.shape, np.float32)
         ncx, ncy = nc[:, 0, None, None], nc[:, 1, None, None]
-        for a in (0, 1):  # s, then t
-            cells = []
-            for i, k in enumerate(ks.tolist()):
-                gcell = self._gradient_cells(k, float(sig[k]))[a]
-                cells.append(
-                    cv2.remap(
-                        gcell,
-                        m_st[i, 0],
-                        m_st[i, 1],
-                        cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_CONSTANT,
-                    )
+        # (2, F, h, w) [grey levels per texel]: the cells' d/ds and d/dt at the pixels
+        # (one-channel remaps: OpenCV interpolates float maps of one channel exactly, of two
+        # in fixed point)
+        gst = np.empty((2, *Z.shape), np.float32)
+        for i, k in enumerate(ks.tolist()):
+            cells = self._gradient_cells(k, float(sig[k]))
+            for a in (0, 1):
+                cv2.remap(
+                    cells[a],
+                    m_st[i, 0],
+                    m_st[i, 1],
+                    cv2.INTER_LINEAR,
+                    dst=gst[a, i],
+                    borderMode=cv2.BORDER_CONSTANT,
                 )
-            gcell = np.stack(cells)  # (F, h, w) [grey levels per texel]
+        for a in (0, 1):  # s, then t
+            gcell = gst[a]
             ax, ay = A[:, a, 0, None, None], A[:, a, 1, None, None]
             g = g_st[:, a]
             gtu += gcell * ((n / K.px) * inv2 * (ax * den - g * ncx))  # ds/du [texels/px]
             gtv += gcell * ((n / K.py) * inv2 * (ay * den - g * ncy))
         Zh = np.where(hit, Z, np.float32(0.0))
+        iZ = np.zeros(Z.shape, np.float32)  # 1 / Z_k, 0 off the face
+        np.divide(np.float32(1.0), Zh, out=iZ, where=Zh > 0)
         gc = np.stack([gcu, gcv], 1)  # (F, 2, h, w)
         gt = np.stack([gtu, gtv], 1)
-        self._grad_stacks = (gc, gt, Zh)
+        self._grad_stacks = (gc, gt, Zh, iZ)
         return [((gc[i, 0], gc[i, 1]), (gt[i, 0], gt[i, 1]), Zh[i]) for i in range(len(ks))]
 
     # ------------------------------------------------------------------ alignment
@@ -548,9 +591,9 @@ class PhotometricAligner:
         if valid is None:
             valid = basis[..., 1::2].sum(axis=-1) > 0.995
             valid = cv2.erode(valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
-            valid &= rd.face >= 0
-            valid[[0, -1], :] = False
-            valid[:, [0, -1]] = False
+            valid &= rd.covered
+            valid[0] = valid[-1] = False
+            valid[:, 0] = valid[:, -1] = False
         npx = int(np.count_nonzero(valid))
         if npx < cfg.min_pixels:
             return None
@@ -559,7 +602,7 @@ class PhotometricAligner:
         y = Ib[valid].astype(float)
         if coef is None:
             # photometric parameters by weighted linear least squares (two rounds: robust)
-            reg = 1e-6 * np.eye(2 * F)
+            reg = _ridge(2 * F, 1e-6)
             wts = np.ones(npx)
             for _ in range(2):
                 Aw = A * wts[:, None]
@@ -606,10 +649,10 @@ class PhotometricAligner:
             return np.zeros(6), ncc, rms, npx
         A = lin.A
         Aw = A * wts[:, None]
-        J = lin.J - A @ np.linalg.solve(Aw.T @ A + 1e-6 * np.eye(A.shape[1]), Aw.T @ lin.J)
+        J = lin.J - A @ np.linalg.solve(Aw.T @ A + _ridge(A.shape[1], 1e-6), Aw.T @ lin.J)
         JW = J * wts[:, None]
         H = JW.T @ J
-        H = H + 1e-9 * np.eye(6)
+        H = H + _ridge(6, 1e-9)
         g = JW.T @ r
         try:
             v = -np.linalg.solve(H, g)
@@ -635,21 +678,19 @@ class PhotometricAligner:
 
         with ``grad_u [c (a T + b)] = (a T + b) grad c + a c grad T`` (:meth:`_gradients`);
         the blur is applied after the product (the flow varies over the blur support)."""
-        h, w = rd.face.shape
+        h, w = rd.covered.shape
         xs = ((np.arange(rd.x0, rd.x0 + w) - K.u0) / K.px)[None, :].astype(np.float32)
         ys = ((np.arange(rd.y0, rd.y0 + h) - K.v0) / K.py)[:, None].astype(np.float32)
         px, py = K.px, K.py
         ks = np.array(rd.faces)
         c, tex = rd.stacks["cov"], rd.stacks["tex"]
-        gc, gt, Z = rd.stacks["gc"], rd.stacks["gt"], rd.stacks["Z"]
+        gc, gt, iz = rd.stacks["gc"], rd.stacks["gt"], rd.stacks["iZ"]  # iz: 1 / Z_k, 0 off it
         a_k = coef[2 * ks][:, None, None].astype(np.float32)
         b_k = coef[2 * ks + 1][:, None, None].astype(np.float32)
         app = a_k * tex + b_k  # (F, h, w)
         ac = a_k * c
         gu = app * gc[:, 0] + ac * gt[:, 0]  # grad_u of each face's appearance
         gv = app * gc[:, 1] + ac * gt[:, 1]
-        with np.errstate(divide="ignore"):
-            iz = np.where(Z > 0, 1.0 / np.where(Z > 0, Z, np.float32(1.0)), np.float32(0.0))
         U, V = gu.sum(0), gv.sum(0)
         Ui, Vi = (gu * iz).sum(0), (gv * iz).sum(0)
         # -(gu L_u[0] + gv L_u[1]) summed over the faces,  L_u = diag(px, py) L_x (perception.vvs)
