@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Mapping
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -35,6 +36,7 @@ from core.errors import ConfigError
 from sim.errors import SimError
 from sim.hand_plate import HAND_MARKERS, apply_hand_markers
 from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
+from sim.render_ahead import HOT_WINDOW, RenderAhead, RenderJob
 from sim.renderer import SceneRenderer
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -114,6 +116,10 @@ class WorldConfig:
     depth_range: tuple[float, float] = (0.4, 6.0)  # [m] valid depth; 0 outside
     box_texture: Path | None = None  # cube texture PNG (default: sim/assets/box_texture.png)
     hand_markers: str = "roundels"  # the hand plate's markers: sim.hand_plate.HAND_MARKERS
+    # render the exposures of a camera that is being read on a worker thread as they are
+    # exposed (sim.render_ahead: the same pixels, overlapped with the physics); False: on
+    # the first read only
+    render_ahead: bool = True
 
     def __post_init__(self) -> None:
         if not (self.physics_dt > 0 and self.control_dt >= self.physics_dt):
@@ -174,6 +180,7 @@ class _Snapshot:
     mocap_quat: np.ndarray
     light: float  # World.light_factor at the exposure
     image: np.ndarray | None = None
+    ahead: Future | None = None  # its image being rendered by the render-ahead worker
 
 
 class _CameraStream:
@@ -187,6 +194,15 @@ class _CameraStream:
         self.next_seq = 0
         keep = math.ceil(config.latency * config.fps) + 2
         self.snapshots: deque[_Snapshot] = deque(maxlen=keep)
+        self.last_read = -1  # seq of the newest frame read (-1: none yet)
+
+    def clear(self) -> None:
+        """Forget the snapshots (renders ahead not started yet are cancelled)."""
+        for snap in self.snapshots:
+            if snap.ahead is not None:
+                snap.ahead.cancel()
+        self.snapshots.clear()
+        self.last_read = -1
 
     def next_stamp(self) -> float:
         return self.next_seq * self.period
@@ -303,6 +319,36 @@ def _floor_fills_view(
         ):
             return False
     return True
+
+
+def render_exposure(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    renderer: SceneRenderer,
+    job: RenderJob,
+    option: mujoco.MjvOption,
+    floor: int | None,
+    depth_range: tuple[float, float],
+) -> np.ndarray:
+    """The image of one camera exposure, ``job``'s state put into ``data`` (kinematics
+    only), seen by ``job.camera`` with ``model``'s lights and intrinsics as they are: colour
+    (h, w, 3) uint8, or depth (h, w) float32 [m], 0 outside ``depth_range``. The world and
+    its render-ahead worker (:mod:`sim.render_ahead`) both draw with it."""
+    data.qpos[:] = job.qpos
+    data.mocap_pos[:] = job.mocap_pos
+    data.mocap_quat[:] = job.mocap_quat
+    data.time = job.stamp
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_camlight(model, data)
+    width, height, depth = job.size
+    scene = renderer.update(job.size, data, job.camera, option)
+    _cull_out_of_view(scene, model, data, floor, width / height)
+    if not depth:
+        return renderer.rgb(scene, width, height)
+    img = renderer.depth(scene, width, height)
+    lo, hi = depth_range
+    img[(img < lo) | (img > hi) | ~np.isfinite(img)] = 0.0
+    return img
 
 
 def _opaque_floor(model: mujoco.MjModel, option: mujoco.MjvOption) -> int | None:
@@ -436,6 +482,7 @@ class World:
         self._render_data = mujoco.MjData(self.model)
         self._view_data: mujoco.MjData | None = None  # render_free's copy of the state
         self._renderer: SceneRenderer | None = None  # one GL context for every view
+        self._ahead: RenderAhead | None = None  # the render-ahead worker (sim.render_ahead)
         self._light_diffuse0 = self.model.light_diffuse.copy()
         self._headlight0 = (
             self.model.vis.headlight.ambient.copy(),
@@ -508,7 +555,7 @@ class World:
         self.set_light(self.episode.light)
         self.use_person_path(self.episode.person)
         for stream in self.streams.values():
-            stream.snapshots.clear()
+            stream.clear()
             stream.next_seq = 0
         mujoco.mj_forward(m, d)
         self._expose_due()
@@ -554,10 +601,18 @@ class World:
         if not factor > 0:
             raise ConfigError(f"light factor must be > 0, got {factor}")
         self.light_factor = float(factor)
-        self.model.light_diffuse[:] = np.clip(self._light_diffuse0 * factor, 0.0, 1.0)
+        m = self.model
+        m.light_diffuse[:], (m.vis.headlight.ambient[:], m.vis.headlight.diffuse[:]) = self._lights(
+            factor
+        )
+
+    def _lights(self, factor: float) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+        """(the lights' diffuse colours, (headlight ambient, diffuse)) at light ``factor``."""
         amb, dif = self._headlight0
-        self.model.vis.headlight.ambient[:] = np.clip(amb * factor, 0.0, 1.0)
-        self.model.vis.headlight.diffuse[:] = np.clip(dif * factor, 0.0, 1.0)
+        return np.clip(self._light_diffuse0 * factor, 0.0, 1.0), (
+            np.clip(amb * factor, 0.0, 1.0),
+            np.clip(dif * factor, 0.0, 1.0),
+        )
 
     # ------------------------------------------------------------------ stepping
     @property
@@ -645,18 +700,58 @@ class World:
         for stream in self.streams.values():
             while stream.next_stamp() <= t:
                 d = self.data
-                stream.snapshots.append(
-                    _Snapshot(
-                        stream.next_stamp(),
-                        stream.next_seq,
-                        d.qpos.copy(),
-                        d.mocap_pos.copy(),
-                        d.mocap_quat.copy(),
-                        self.light_factor,
-                    )
+                snap = _Snapshot(
+                    stream.next_stamp(),
+                    stream.next_seq,
+                    d.qpos.copy(),
+                    d.mocap_pos.copy(),
+                    d.mocap_quat.copy(),
+                    self.light_factor,
                 )
+                if len(stream.snapshots) == stream.snapshots.maxlen:
+                    old = stream.snapshots[0]  # dropped by the append
+                    if old.ahead is not None:
+                        old.ahead.cancel()
+                stream.snapshots.append(snap)
                 stream.next_seq += 1
+                if (
+                    self.config.render_ahead
+                    and stream.last_read >= 0
+                    and snap.seq - stream.last_read <= HOT_WINDOW
+                ):
+                    snap.ahead = self._render_ahead(stream, snap)
         self._next_exposure = min(stream.next_stamp() for stream in self.streams.values())
+
+    def _render_ahead(self, stream: _CameraStream, snap: _Snapshot) -> Future | None:
+        """Hand ``snap`` to the render-ahead worker (made on first use); None if it failed."""
+        if self._ahead is None:
+            option, floor, depth_range = mujoco.MjvOption(), self._floor, self.config.depth_range
+
+            def draw(m: mujoco.MjModel, d: mujoco.MjData, r: object, job: RenderJob):
+                return render_exposure(m, d, r, job, option, floor, depth_range)  # type: ignore[arg-type]
+
+            self._ahead = RenderAhead(self.model, draw, SceneRenderer)
+        light, head = self._lights(snap.light)
+        return self._ahead.submit(
+            RenderJob(
+                camera=stream.name,
+                size=self._size(stream),
+                stamp=snap.stamp,
+                qpos=snap.qpos,
+                mocap_pos=snap.mocap_pos,
+                mocap_quat=snap.mocap_quat,
+                light_diffuse=light,
+                headlight=head,
+                cam_intrinsic=self.model.cam_intrinsic.copy(),
+                geom_rgba=self.model.geom_rgba.copy(),
+                mat_rgba=self.model.mat_rgba.copy(),
+            )
+        )
+
+    @staticmethod
+    def _size(stream: _CameraStream) -> tuple[int, int, bool]:
+        intr = INTRINSICS[stream.name]
+        return intr.width, intr.height, stream.depth
 
     def _draw(
         self,
@@ -690,20 +785,31 @@ class World:
         return self._render_scene(stream, snap)
 
     def _render_scene(self, stream: _CameraStream, snap: _Snapshot) -> np.ndarray:
-        rd = self._render_data
-        rd.qpos[:] = snap.qpos
-        rd.mocap_pos[:] = snap.mocap_pos
-        rd.mocap_quat[:] = snap.mocap_quat
-        rd.time = snap.stamp
-        mujoco.mj_kinematics(self.model, rd)
-        mujoco.mj_camlight(self.model, rd)
-        intr = INTRINSICS[stream.name]
-        size = (intr.width, intr.height, stream.depth)
-        img = self._draw(rd, stream.name, size, self._robot_scene_option)
-        if stream.depth:
-            lo, hi = self.config.depth_range
-            img[(img < lo) | (img > hi) | ~np.isfinite(img)] = 0.0
-        return img
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.model)
+        m = self.model
+        job = RenderJob(
+            stream.name,
+            self._size(stream),
+            snap.stamp,
+            snap.qpos,
+            snap.mocap_pos,
+            snap.mocap_quat,
+            m.light_diffuse,
+            (m.vis.headlight.ambient, m.vis.headlight.diffuse),
+            m.cam_intrinsic,
+            m.geom_rgba,
+            m.mat_rgba,
+        )
+        return render_exposure(
+            m,
+            self._render_data,
+            self._renderer,
+            job,
+            self._robot_scene_option,
+            self._floor,
+            self.config.depth_range,
+        )
 
     def latest(self, name: str) -> tuple[np.ndarray, float, int] | None:
         """(image, stamp, seq) of the newest frame of camera ``name`` available now, or None."""
@@ -726,6 +832,13 @@ class World:
             if snap.stamp + stream.config.latency <= now:
 
                 def image(stream: _CameraStream = stream, snap: _Snapshot = snap) -> np.ndarray:
+                    stream.last_read = max(stream.last_read, snap.seq)
+                    if snap.image is None and snap.ahead is not None:
+                        ahead, snap.ahead = snap.ahead, None
+                        try:
+                            snap.image = ahead.result()
+                        except Exception:  # the worker failed: rendered here instead
+                            snap.image = None
                     if snap.image is None:
                         snap.image = self._render_snapshot(stream, snap)
                     return snap.image
@@ -789,7 +902,10 @@ class World:
         return self._draw(self._view_data, cam, size, self._view_scene_option)
 
     def close(self) -> None:
-        """Free the renderer's GL context."""
+        """Stop the render-ahead worker, free the renderers' GL contexts."""
+        if self._ahead is not None:
+            self._ahead.close()
+            self._ahead = None
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
