@@ -314,6 +314,9 @@ class WorldSection(PlainData):
     # physics: the default since issue #14) or "ideal" (exact data: for tests that need it);
     # a [realism] table overrides single figures of it
     realism: str = "pepper"
+    # render a camera that is being read on a worker thread as it is exposed (the same
+    # pixels, overlapped with the physics: sim/render_ahead.py); false: on the first read
+    render_ahead: bool = True
 
     def __post_init__(self) -> None:
         from sim.hand_plate import HAND_MARKERS
@@ -384,6 +387,7 @@ class WorldSection(PlainData):
             "person_start_time": self.person_start_time,
             "person_yield": YieldConfig(enabled=self.person_gives_way),
             "hand_markers": self.hand_markers,
+            "render_ahead": self.render_ahead,
         }
         known = {f.name for f in dataclasses.fields(WorldConfig)}
         if "robot_placement" in known:  # the world draws the start pose relative to the box

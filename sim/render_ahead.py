@@ -26,16 +26,29 @@ nobody reads is not rendered at all.
 from __future__ import annotations
 
 import copy
+import os
 import threading
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
-import mujoco
 import numpy as np
+
+if TYPE_CHECKING:  # mujoco is imported where a worker is made (MUJOCO_GL must be set first)
+    import mujoco
 
 # a camera counts as read while a frame of it was read within this many exposures
 HOT_WINDOW = 3
+#: "0" turns render ahead off whatever the world's config says: the benchmarks' worker
+#: processes run with it (pepper_task.bench.jobs), as they run with one BLAS thread, since
+#: they share the cores with each other and a thread more only adds contention
+RENDER_AHEAD_VAR = "PEPPER_TASK_RENDER_AHEAD"
+
+
+def render_ahead_allowed() -> bool:
+    """False when :data:`RENDER_AHEAD_VAR` is "0" in the environment."""
+    return os.environ.get(RENDER_AHEAD_VAR, "1") != "0"
 
 
 @dataclass(frozen=True)
@@ -55,7 +68,8 @@ class RenderJob:
     mat_rgba: np.ndarray
 
 
-Draw = Callable[[mujoco.MjModel, mujoco.MjData, object, RenderJob], np.ndarray]
+# draw(model, data, renderer, job): the image of the job (sim.world.render_exposure)
+Draw = Callable[[Any, Any, Any, RenderJob], np.ndarray]
 
 
 class RenderAhead:
@@ -69,6 +83,8 @@ class RenderAhead:
         draw: Draw,
         make_renderer: Callable[[mujoco.MjModel], object],
     ) -> None:
+        import mujoco
+
         self._model = copy.deepcopy(model)
         self._data = mujoco.MjData(self._model)
         self._draw = draw

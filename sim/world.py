@@ -36,7 +36,7 @@ from core.errors import ConfigError
 from sim.errors import SimError
 from sim.hand_plate import HAND_MARKERS, apply_hand_markers
 from sim.person import SCENARIOS, Pedestrian, PersonPath, YieldConfig, scripted_path
-from sim.render_ahead import HOT_WINDOW, RenderAhead, RenderJob
+from sim.render_ahead import HOT_WINDOW, RenderAhead, RenderJob, render_ahead_allowed
 from sim.renderer import SceneRenderer
 
 ASSETS = Path(__file__).resolve().parent / "assets"
@@ -117,8 +117,9 @@ class WorldConfig:
     box_texture: Path | None = None  # cube texture PNG (default: sim/assets/box_texture.png)
     hand_markers: str = "roundels"  # the hand plate's markers: sim.hand_plate.HAND_MARKERS
     # render the exposures of a camera that is being read on a worker thread as they are
-    # exposed (sim.render_ahead: the same pixels, overlapped with the physics); False: on
-    # the first read only
+    # exposed (sim.render_ahead: the same pixels, overlapped with the physics); False, or
+    # PEPPER_TASK_RENDER_AHEAD=0 in the environment (the benchmarks' workers): on the first
+    # read only
     render_ahead: bool = True
 
     def __post_init__(self) -> None:
@@ -483,6 +484,7 @@ class World:
         self._view_data: mujoco.MjData | None = None  # render_free's copy of the state
         self._renderer: SceneRenderer | None = None  # one GL context for every view
         self._ahead: RenderAhead | None = None  # the render-ahead worker (sim.render_ahead)
+        self._ahead_on = self.config.render_ahead and render_ahead_allowed()
         self._light_diffuse0 = self.model.light_diffuse.copy()
         self._headlight0 = (
             self.model.vis.headlight.ambient.copy(),
@@ -715,7 +717,7 @@ class World:
                 stream.snapshots.append(snap)
                 stream.next_seq += 1
                 if (
-                    self.config.render_ahead
+                    self._ahead_on
                     and stream.last_read >= 0
                     and snap.seq - stream.last_read <= HOT_WINDOW
                 ):

@@ -27,6 +27,7 @@ import numpy as np
 
 from core.errors import ConfigError
 from pepper_task.errors import AppError
+from sim.render_ahead import RENDER_AHEAD_VAR
 
 J = TypeVar("J")
 R = TypeVar("R")
@@ -60,6 +61,20 @@ def median(values: Iterable[Any], empty: float | None = None) -> float | None:
 
 
 _THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")
+
+
+def _worker_defaults(concurrent: int) -> dict[str, str]:
+    """What a worker's environment defaults to when ``concurrent`` jobs run at once: one
+    BLAS/OpenMP thread, and with more than one job at a time no render-ahead thread either
+    (sim.render_ahead: the workers share the cores; bench mission --jobs 2, 6 trials twice:
+    per-trial real-time factor 1.84 / 1.99 with it against 2.20 / 2.18 without, the trials
+    field for field the same)."""
+    out = dict.fromkeys(_THREAD_VARS, "1")
+    if concurrent > 1:
+        out[RENDER_AHEAD_VAR] = "0"
+    return out
+
+
 #: Headless rendering as chosen here (pepper_task.gl): the workers render the same way.
 _GL_VARS = ("MUJOCO_GL", "PYOPENGL_PLATFORM")
 
@@ -142,20 +157,23 @@ def executor_from_args(args: argparse.Namespace) -> Executor:
     return executor
 
 
-def worker_environment() -> dict[str, str]:
-    """The environment variables a worker process runs with on top of its own: one
-    BLAS/OpenMP thread (unless set here) and this process's headless-GL choice."""
-    env = {k: os.environ.get(k, "1") for k in _THREAD_VARS}
+def worker_environment(concurrent: int) -> dict[str, str]:
+    """The environment variables a worker process runs with on top of its own, when
+    ``concurrent`` jobs run at once: :func:`_worker_defaults` (unless set here) and this
+    process's headless-GL choice."""
+    env = {k: os.environ.get(k, v) for k, v in _worker_defaults(concurrent).items()}
     env.update({k: os.environ[k] for k in _GL_VARS if os.environ.get(k)})
     return env
 
 
 @contextlib.contextmanager
-def _single_threaded_children() -> Iterator[None]:
-    """Children spawned inside inherit one BLAS/OpenMP thread each (restored afterwards)."""
-    saved = {k: os.environ.get(k) for k in _THREAD_VARS}
-    for k in _THREAD_VARS:
-        os.environ.setdefault(k, "1")
+def _single_threaded_children(concurrent: int) -> Iterator[None]:
+    """Children spawned inside inherit :func:`_worker_defaults` of ``concurrent`` jobs at
+    once (restored afterwards)."""
+    defaults = _worker_defaults(concurrent)
+    saved = {k: os.environ.get(k) for k in defaults}
+    for k, v in defaults.items():
+        os.environ.setdefault(k, v)
     try:
         yield
     finally:
@@ -249,7 +267,9 @@ def run_jobs(
             from pepper_task.bench import ray_executor
 
             settings = ray_executor.RaySettings(
-                executor.address, executor.max_retries, worker_environment()
+                executor.address,
+                executor.max_retries,
+                worker_environment(min(n_jobs, len(jobs))),
             )
             ray_executor.run_on_ray(fn, jobs, n_jobs, finish, settings)
         else:
@@ -292,7 +312,7 @@ def _run_isolated(
     pending = list(range(len(jobs)))[::-1]  # popped from the end: job 0 first
     running: dict[Any, tuple[int, Any]] = {}  # receiving connection -> (job index, process)
     try:
-        with _single_threaded_children():
+        with _single_threaded_children(min(n_jobs, len(jobs))):
             while pending or running:
                 while pending and len(running) < n_jobs:
                     i = pending.pop()

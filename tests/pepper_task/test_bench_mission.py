@@ -232,6 +232,25 @@ def test_pool_jobs_start_fresh_with_the_callers_environment(monkeypatch) -> None
     assert out == [(1, "second", out[0][2]), (1, "second", out[1][2])]
 
 
+def render_ahead_job(job: int) -> bool:
+    """Whether a world made in this job's process may render ahead (sim.render_ahead)."""
+    from sim.render_ahead import render_ahead_allowed
+
+    return render_ahead_allowed()
+
+
+def test_pool_jobs_render_ahead_only_when_they_run_one_at_a_time(monkeypatch) -> None:
+    monkeypatch.delenv(bench_jobs.RENDER_AHEAD_VAR, raising=False)
+    # two at once share the cores: no render-ahead thread in either
+    assert bench_jobs.run_jobs(render_ahead_job, [0, 1, 2], 2, progress=False) == [False] * 3
+    # one at a time (or a single job): the second core is the job's own
+    assert bench_jobs.run_jobs(render_ahead_job, [0, 1], 1, progress=False) == [True] * 2
+    assert bench_jobs.run_jobs(render_ahead_job, [0], 2, progress=False) == [True]
+    # a caller's own setting wins
+    monkeypatch.setenv(bench_jobs.RENDER_AHEAD_VAR, "1")
+    assert bench_jobs.run_jobs(render_ahead_job, [0, 1], 2, progress=False) == [True] * 2
+
+
 def flaky_trial(job: tuple[str, int]) -> dict:
     """Stand-in that raises for seed 1 and kills its own process for seed 2."""
     import os

@@ -59,7 +59,7 @@ def stand_in_job(job: tuple[str, str]) -> dict[str, Any]:
         os._exit(9)
     if kind == "raise":
         raise RuntimeError("tracker exploded")
-    names = (*bench_jobs._THREAD_VARS, "MUJOCO_GL")
+    names = (*bench_jobs._THREAD_VARS, bench_jobs.RENDER_AHEAD_VAR, "MUJOCO_GL")
     return {"kind": kind, "pid": os.getpid(), **{k: os.environ.get(k) for k in names}}
 
 
@@ -68,6 +68,7 @@ def test_lost_workers_are_retried_or_reported_never_dropped(
 ) -> None:
     monkeypatch.setenv("MUJOCO_GL", "egl")
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.delenv(bench_jobs.RENDER_AHEAD_VAR, raising=False)
     marker = str(tmp_path / "died_once")
     jobs = [("die_once", marker), ("die", ""), ("raise", ""), ("env", ""), ("env", "")]
     crashes: list[tuple[tuple[str, str], str]] = []
@@ -100,12 +101,13 @@ def test_lost_workers_are_retried_or_reported_never_dropped(
     assert out[1] == {"kind": "die", "crashed": True, "error": messages[("die", "")]}
     # the job's own exception: not retried, the pool's message
     assert messages[("raise", "")] == "RuntimeError: tracker exploded"
-    # the pool's environment: one BLAS/OpenMP thread, this process's MUJOCO_GL; a fresh
-    # worker process per task
+    # the pool's environment: one BLAS/OpenMP thread, no render-ahead thread (two tasks in
+    # flight), this process's MUJOCO_GL; a fresh worker process per task
     for env in out[3:]:
         assert {k: env[k] for k in bench_jobs._THREAD_VARS} == dict.fromkeys(
             bench_jobs._THREAD_VARS, "1"
         )
+        assert env[bench_jobs.RENDER_AHEAD_VAR] == "0"
         assert env["MUJOCO_GL"] == "egl"
     assert out[3]["pid"] != out[4]["pid"]
 

@@ -134,11 +134,20 @@ def test_close_stops_the_worker():
     world.close()  # idempotent
 
 
-@pytest.mark.parametrize("render_ahead", [True, False])
-def test_render_ahead_is_a_world_option(render_ahead):
+@pytest.mark.parametrize(
+    ("render_ahead", "env", "on"),
+    [(True, None, True), (False, None, False), (True, "0", False), (True, "1", True)],
+)
+def test_render_ahead_is_a_world_option_the_environment_can_turn_off(
+    monkeypatch, render_ahead, env, on
+):
+    if env is None:
+        monkeypatch.delenv(ra.RENDER_AHEAD_VAR, raising=False)
+    else:
+        monkeypatch.setenv(ra.RENDER_AHEAD_VAR, env)
     world = _world(render_ahead)
     try:
         _read_all(world, SimRobot(world), 4, light_at=-1)
-        assert (world._ahead is not None) == render_ahead
+        assert (world._ahead is not None) == on
     finally:
         world.close()
