@@ -94,14 +94,54 @@ class RenderAhead:
         self._lock = threading.Lock()
         self.failed: BaseException | None = None  # the worker's first error: ahead off
 
+    def _started(self) -> tuple[ThreadPoolExecutor, Future | None]:
+        """The worker (made on first use, its GL context first: the frames queued behind
+        it are rendered in place if read before the worker gets to them, see :meth:`take`)
+        and, when just made, the future of that warm-up."""
+        with self._lock:
+            if self._pool is not None:
+                return self._pool, None
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="render-ahead")
+            return self._pool, self._pool.submit(self._warm_up)
+
+    def start(self) -> None:
+        """Start the worker and wait until its GL context is made. Making an
+        ``MjrContext`` holds the GIL (~0.4 s on a 2-core machine), so the world does this
+        where it makes its own renderer, on the first frame read, rather than let it
+        stall the physics later (a robot's clock does not wait)."""
+        _, warm = self._started()
+        if warm is not None:
+            try:
+                warm.result()
+            except Exception:  # recorded in self.failed: frames are rendered in place
+                pass
+
     def submit(self, job: RenderJob) -> Future | None:
         """Start rendering ``job``; None when the worker failed before (render in place)."""
         if self.failed is not None:
             return None
-        with self._lock:
-            if self._pool is None:
-                self._pool = ThreadPoolExecutor(1, thread_name_prefix="render-ahead")
-            return self._pool.submit(self._render, job)
+        pool, _ = self._started()
+        return pool.submit(self._render, job)
+
+    def _warm_up(self) -> None:
+        try:
+            if self._renderer is None:
+                self._renderer = self._make_renderer(self._model)
+        except BaseException as exc:
+            self.failed = exc
+            raise
+
+    @staticmethod
+    def take(ahead: Future) -> np.ndarray | None:
+        """The image of a render started with :meth:`submit`, or None to render it in place:
+        a render the worker has not started is cancelled (waiting for it could take longer
+        than rendering it), one it is drawing is waited for, a failed one is None."""
+        if ahead.cancel():
+            return None
+        try:
+            return ahead.result()
+        except Exception:  # the worker failed: rendered in place instead
+            return None
 
     def _render(self, job: RenderJob) -> np.ndarray:
         try:

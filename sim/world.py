@@ -724,8 +724,8 @@ class World:
                     snap.ahead = self._render_ahead(stream, snap)
         self._next_exposure = min(stream.next_stamp() for stream in self.streams.values())
 
-    def _render_ahead(self, stream: _CameraStream, snap: _Snapshot) -> Future | None:
-        """Hand ``snap`` to the render-ahead worker (made on first use); None if it failed."""
+    def _render_worker(self) -> RenderAhead:
+        """The render-ahead worker (made on first use)."""
         if self._ahead is None:
             option, floor, depth_range = mujoco.MjvOption(), self._floor, self.config.depth_range
 
@@ -733,8 +733,13 @@ class World:
                 return render_exposure(m, d, r, job, option, floor, depth_range)  # type: ignore[arg-type]
 
             self._ahead = RenderAhead(self.model, draw, SceneRenderer)
+        return self._ahead
+
+    def _render_ahead(self, stream: _CameraStream, snap: _Snapshot) -> Future | None:
+        """Hand ``snap`` to the render-ahead worker; None if it failed."""
+        worker = self._render_worker()
         light, head = self._lights(snap.light)
-        return self._ahead.submit(
+        return worker.submit(
             RenderJob(
                 camera=stream.name,
                 size=self._size(stream),
@@ -789,6 +794,8 @@ class World:
     def _render_scene(self, stream: _CameraStream, snap: _Snapshot) -> np.ndarray:
         if self._renderer is None:
             self._renderer = SceneRenderer(self.model)
+            if self._ahead_on:  # its context too, now rather than mid-run (RenderAhead.start)
+                self._render_worker().start()
         m = self.model
         job = RenderJob(
             stream.name,
@@ -837,10 +844,7 @@ class World:
                     stream.last_read = max(stream.last_read, snap.seq)
                     if snap.image is None and snap.ahead is not None:
                         ahead, snap.ahead = snap.ahead, None
-                        try:
-                            snap.image = ahead.result()
-                        except Exception:  # the worker failed: rendered here instead
-                            snap.image = None
+                        snap.image = RenderAhead.take(ahead)
                     if snap.image is None:
                         snap.image = self._render_snapshot(stream, snap)
                     return snap.image
