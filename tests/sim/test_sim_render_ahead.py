@@ -124,13 +124,19 @@ def test_a_failing_worker_falls_back_to_rendering_in_place():
         reference.close()
 
 
+def _worker_threads() -> set[threading.Thread]:
+    return {t for t in threading.enumerate() if t.name.startswith("render-ahead")}
+
+
 def test_close_stops_the_worker():
+    before = _worker_threads()  # other tests' worlds in this process may keep theirs
     world = _world(True)
     robot = SimRobot(world)
     _read_all(world, robot, 4, light_at=-1)
-    assert any(t.name.startswith("render-ahead") for t in threading.enumerate())
+    mine = _worker_threads() - before
+    assert len(mine) == 1
     world.close()
-    assert not any(t.name.startswith("render-ahead") for t in threading.enumerate())
+    assert not any(t.is_alive() for t in mine)
     world.close()  # idempotent
 
 
