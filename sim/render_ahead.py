@@ -144,9 +144,8 @@ class RenderAhead:
             return None
 
     def _render(self, job: RenderJob) -> np.ndarray:
+        self._warm_up()  # made already unless the warm-up failed (then it fails again here)
         try:
-            if self._renderer is None:
-                self._renderer = self._make_renderer(self._model)
             m = self._model
             m.light_diffuse[:] = job.light_diffuse
             m.vis.headlight.ambient[:], m.vis.headlight.diffuse[:] = job.headlight

@@ -737,28 +737,27 @@ class World:
 
     def _render_ahead(self, stream: _CameraStream, snap: _Snapshot) -> Future | None:
         """Hand ``snap`` to the render-ahead worker; None if it failed."""
-        worker = self._render_worker()
-        light, head = self._lights(snap.light)
-        return worker.submit(
-            RenderJob(
-                camera=stream.name,
-                size=self._size(stream),
-                stamp=snap.stamp,
-                qpos=snap.qpos,
-                mocap_pos=snap.mocap_pos,
-                mocap_quat=snap.mocap_quat,
-                light_diffuse=light,
-                headlight=head,
-                cam_intrinsic=self.model.cam_intrinsic.copy(),
-                geom_rgba=self.model.geom_rgba.copy(),
-                mat_rgba=self.model.mat_rgba.copy(),
-            )
-        )
+        return self._render_worker().submit(self._exposure_job(stream, snap))
 
-    @staticmethod
-    def _size(stream: _CameraStream) -> tuple[int, int, bool]:
+    def _exposure_job(self, stream: _CameraStream, snap: _Snapshot) -> RenderJob:
+        """What rendering ``snap`` needs: its state, its exposure's lights and the model's
+        intrinsics and colours now (copies)."""
         intr = INTRINSICS[stream.name]
-        return intr.width, intr.height, stream.depth
+        light, head = self._lights(snap.light)
+        m = self.model
+        return RenderJob(
+            camera=stream.name,
+            size=(intr.width, intr.height, stream.depth),
+            stamp=snap.stamp,
+            qpos=snap.qpos,
+            mocap_pos=snap.mocap_pos,
+            mocap_quat=snap.mocap_quat,
+            light_diffuse=light,
+            headlight=head,
+            cam_intrinsic=m.cam_intrinsic.copy(),
+            geom_rgba=m.geom_rgba.copy(),
+            mat_rgba=m.mat_rgba.copy(),
+        )
 
     def _draw(
         self,
@@ -796,25 +795,11 @@ class World:
             self._renderer = SceneRenderer(self.model)
             if self._ahead_on:  # its context too, now rather than mid-run (RenderAhead.start)
                 self._render_worker().start()
-        m = self.model
-        job = RenderJob(
-            stream.name,
-            self._size(stream),
-            snap.stamp,
-            snap.qpos,
-            snap.mocap_pos,
-            snap.mocap_quat,
-            m.light_diffuse,
-            (m.vis.headlight.ambient, m.vis.headlight.diffuse),
-            m.cam_intrinsic,
-            m.geom_rgba,
-            m.mat_rgba,
-        )
         return render_exposure(
-            m,
+            self.model,
             self._render_data,
             self._renderer,
-            job,
+            self._exposure_job(stream, snap),
             self._robot_scene_option,
             self._floor,
             self.config.depth_range,

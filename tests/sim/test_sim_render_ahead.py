@@ -35,15 +35,21 @@ def _read_all(world: World, robot: SimRobot, periods: int, light_at: int) -> lis
     return frames
 
 
-def test_frames_rendered_ahead_are_the_frames_rendered_on_read(monkeypatch):
-    submitted = []
+@pytest.fixture
+def submitted(monkeypatch) -> list:
+    """The (camera, stamp) of every job handed to a render-ahead worker."""
+    jobs: list = []
     submit = ra.RenderAhead.submit
 
     def counting(self, job):
-        submitted.append(job.camera)
+        jobs.append((job.camera, job.stamp))
         return submit(self, job)
 
     monkeypatch.setattr(ra.RenderAhead, "submit", counting)
+    return jobs
+
+
+def test_frames_rendered_ahead_are_the_frames_rendered_on_read(submitted):
     worlds = [_world(True), _world(False)]
     try:
         runs = [_read_all(w, SimRobot(w), 30, light_at=12) for w in worlds]
@@ -62,18 +68,11 @@ def test_frames_rendered_ahead_are_the_frames_rendered_on_read(monkeypatch):
     # went to the worker
     for name in CAMERAS:
         n_read = len({s for n, s, _ in ahead if n == name})
-        assert n_read >= 8 and submitted.count(name) >= n_read - 2, name
+        n_ahead = sum(1 for camera, _ in submitted if camera == name)
+        assert n_read >= 8 and n_ahead >= n_read - 2, name
 
 
-def test_only_cameras_being_read_are_rendered_ahead(monkeypatch):
-    submitted = []
-    submit = ra.RenderAhead.submit
-
-    def counting(self, job):
-        submitted.append((job.camera, job.stamp))
-        return submit(self, job)
-
-    monkeypatch.setattr(ra.RenderAhead, "submit", counting)
+def test_only_cameras_being_read_are_rendered_ahead(submitted):
     world = _world(True)
     try:
         robot = SimRobot(world)
