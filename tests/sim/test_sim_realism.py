@@ -355,3 +355,21 @@ def test_the_noise_table_is_a_unit_normal_and_flat_frames_get_its_sigma() -> Non
     assert 0.0015 < np.mean(np.abs(noisy) > 3.0 * sigma + 0.5) < 0.0045
     again = rgb_noise(flat, profile, np.random.default_rng(5)).astype(float) - 100.0
     np.testing.assert_array_equal(noisy, again)
+
+
+@pytest.mark.parametrize("shape", [(240, 320, 3), (120, 160, 3), (7, 5, 3), (1, 1, 1), (3, 2)])
+def test_the_16_bit_draws_are_the_generators_own(shape) -> None:
+    """``uniform_uint16`` gives a fresh generator's ``integers(0, 2**16, dtype=uint16)``
+    value for value (frame sizes a multiple of 4 draws and not), and 16 uniform bits: each
+    bit set in half of the draws."""
+    from sim.realism import uniform_uint16
+
+    for seq in range(20):
+        seed = [3, 14, 2, 0, seq]
+        want = np.random.default_rng(seed).integers(0, 1 << 16, shape, dtype=np.uint16)
+        got = uniform_uint16(np.random.default_rng(seed), shape)
+        assert got.shape == want.shape and got.dtype == np.uint16
+        np.testing.assert_array_equal(got, want)
+    big = uniform_uint16(np.random.default_rng(1), (240, 320, 3)).astype(np.int64)
+    bits = (big[..., None] >> np.arange(16)) & 1
+    np.testing.assert_allclose(bits.reshape(-1, 16).mean(axis=0), 0.5, atol=0.005)
