@@ -27,6 +27,25 @@ from pepper_task.errors import AppError
 #: the file that marks a folder as written by pepper-task (so ``--overwrite`` may clear it)
 MARKER = ".pepper-task"
 
+#: niceness added to the processes that write a run's pictures (:func:`as_output_worker`)
+OUTPUT_WORKER_NICENESS = 10
+
+
+def as_output_worker() -> None:
+    """Make the calling process one of a run's output workers (the video's, the plots'):
+    Ctrl-C is the run's to handle (it ends them), and the process, with the encoder it
+    starts, runs :data:`OUTPUT_WORKER_NICENESS` steps below the mission. The mission's
+    main thread, and the render-ahead thread whose frames it waits for, then get the cores
+    first; a picture only has to be ready when the run ends. What the run computes does
+    not depend on it (issue #17)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        os.nice(OUTPUT_WORKER_NICENESS)
+    except OSError:  # not allowed here: the pictures are drawn all the same
+        pass
+
 
 def _probe(folder: Path) -> None:
     """ConfigError unless a file can be created in the existing ``folder``."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import math
 import multiprocessing
-import signal
 from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -25,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from pepper_task.outputs import as_output_worker
 from trees.stages import STAGES
 
 ARM = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll", "RWristYaw")
@@ -73,7 +73,7 @@ def _plot_worker(conn: Connection) -> None:
     ``("stage", out, label, PlotData)`` (draw that stage's figure now, no reply) and one
     ``("all", out, PlotData)`` answered with ``("ok", written)`` or ``("error", message)``:
     every figure, the stage figures drawn earlier from the same ticks kept."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run ends itself on Ctrl-C
+    as_output_worker()  # ^C is the run's; below the mission's priority
     import matplotlib.backends.backend_agg
     import matplotlib.figure  # noqa: F401
 

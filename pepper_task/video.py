@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import multiprocessing
 import pickle
-import signal
 import threading
 from collections.abc import Callable
 from multiprocessing.connection import Connection
@@ -33,6 +32,7 @@ import cv2
 import numpy as np
 
 from core.camera import CameraIntrinsics
+from pepper_task.outputs import as_output_worker
 
 BOX_HALF = (0.0225, 0.0225, 0.05)  # [m] the box's half sizes (the tracker's CAD model)
 
@@ -144,7 +144,7 @@ def _video_worker(conn: Connection, model_bytes: bytes, path: str, fps: float) -
     GL context and a copy of the model of its own, and streams the frames to ffmpeg; on
     ``None`` (or the run's end of the pipe closing) it closes the file and answers
     ``(frames, error)``."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the run handles ^C, then ends the video
+    as_output_worker()  # ^C is the run's; below the mission's priority
     from pepper_task.gl import configure_headless_gl
 
     configure_headless_gl()  # before mujoco is imported (by unpickling the model)

@@ -219,3 +219,40 @@ def test_a_video_worker_that_cannot_start_costs_the_video_not_the_run(tmp_path, 
     assert result["video_frames"] == 0 and video._pending == []
     assert not list(tmp_path.iterdir())
     world.close()
+
+
+def _niceness_within(pid: int, expected: int, seconds: float = 60.0) -> int:
+    """The niceness of process ``pid`` once it is ``expected`` (or the last seen after
+    ``seconds`` of wall time: the worker sets its own at its start)."""
+    import os
+    import time
+
+    deadline = time.monotonic() + seconds
+    while True:
+        nice = os.getpriority(os.PRIO_PROCESS, pid)
+        if nice == expected or time.monotonic() > deadline:
+            return nice
+        time.sleep(0.05)
+
+
+def test_the_picture_workers_run_below_the_mission(tmp_path: Path) -> None:
+    """The video's and the plots' processes take OUTPUT_WORKER_NICENESS steps of niceness
+    (capped at Linux's 19) on top of the run's own, so that the mission's threads get the
+    cores first (pepper_task.outputs.as_output_worker); the run itself keeps its own."""
+    import os
+
+    from pepper_task.outputs import OUTPUT_WORKER_NICENESS
+    from pepper_task.plots import PlotWorker
+
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    expected = min(own + OUTPUT_WORKER_NICENESS, 19)
+    assert OUTPUT_WORKER_NICENESS == 10
+    world, video, feed = _small_video(tmp_path)
+    feed(2)
+    video._flush(wait=True)
+    assert _niceness_within(video._worker.pid, expected) == expected
+    with PlotWorker() as plots:
+        assert _niceness_within(plots._proc.pid, expected) == expected
+    assert video.finish()["video_frames"] == 2
+    assert os.getpriority(os.PRIO_PROCESS, 0) == own
+    world.close()
