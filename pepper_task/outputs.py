@@ -9,6 +9,8 @@
   written.
 * :func:`write_result` (benchmarks, after the work): write the results; if that fails, save
   them in a temporary file and fail naming it, so computed results are never lost.
+* :func:`as_output_worker` (the video's and the plots' processes of ``run``): they draw at a
+  lower priority than the mission.
 
 Every refusal is a :class:`~core.errors.ConfigError` (one line, exit 2); a failure after the
 work is an :class:`~pepper_task.errors.AppError` (exit 1).

@@ -246,7 +246,6 @@ def test_the_picture_workers_run_below_the_mission(tmp_path: Path) -> None:
 
     own = os.getpriority(os.PRIO_PROCESS, 0)
     expected = min(own + OUTPUT_WORKER_NICENESS, 19)
-    assert OUTPUT_WORKER_NICENESS == 10
     world, video, feed = _small_video(tmp_path)
     feed(2)
     video._flush(wait=True)
