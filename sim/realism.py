@@ -257,7 +257,7 @@ def uniform_uint16(rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarr
     """``rng.integers(0, 2**16, shape, dtype=np.uint16)``, the same values twice as fast:
     a full-range 16-bit draw takes the bit generator's 64-bit outputs 16 bits at a time,
     low bits first, so it is their little-endian view (numpy's buffered draws; for a fresh
-    generator, as each frame's is; tests/sim/test_realism.py checks it on each call's shape
+    generator, as each frame's is; tests/sim/test_sim_realism.py checks it on each call's shape
     kind). 1.27 -> 0.65 ms for a 320x240 RGB frame on this project's 2-core machine."""
     n = math.prod(shape)
     raw = rng.bit_generator.random_raw(-(-n // 4))  # uint64, four draws each
